@@ -1,0 +1,362 @@
+//! `beadtrack bench`: per-stage timings of the detection pipeline, and the
+//! OpenCV reference (`shared/bench/bench_opencv.py`) on the same frames in
+//! the same run.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use beadtrack_core::{AnyFrame, DetectionMode, Frame};
+use beadtrack_vision::{DetectConfig, Detector};
+use clap::{Args, ValueEnum};
+use serde_json::{Value, json};
+
+use crate::detect::ModeArg;
+
+/// The bench pipeline: the stages and parameters of the OpenCV script.
+pub const OPENCV_BENCH_TOML: &str = include_str!("../../../configs/opencv-bench.toml");
+
+/// Frames per size handed to the OpenCV script (it loads exactly eight).
+const OPENCV_FRAMES_PER_SIZE: usize = 8;
+
+/// Whether to run the OpenCV reference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum OpencvMode {
+    /// When Python with cv2 and the script are found.
+    Auto,
+    /// Always; fail if it cannot run.
+    Always,
+    /// Never.
+    Never,
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  beadtrack bench                                   text table, OpenCV beside it if found
+  beadtrack bench --json --n 1000 > bench.json
+  beadtrack bench --frames target/bench-frames --python target/cv-venv/bin/python
+
+Timings are single-threaded wall times per frame, median and min over --n
+frames. The pipeline is configs/opencv-bench.toml unless --config is given:
+the same stages and parameters as shared/bench/bench_opencv.py. OpenCV's
+figures for the general-mode stages are its total minus morph and houghp.")]
+pub struct BenchArgs {
+    /// Sizes of the synthetic frames, WxH, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "320x256,640x512,1280x1024")]
+    sizes: Vec<String>,
+    /// Time on the frames in this folder (cycled, grouped by size) instead.
+    #[arg(long, value_name = "DIR")]
+    frames: Option<PathBuf>,
+    /// Timed frames per size and mode.
+    #[arg(long, default_value_t = 300)]
+    n: usize,
+    /// Untimed frames first.
+    #[arg(long, default_value_t = 30)]
+    warmup: usize,
+    /// Modes to time.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "general,straight")]
+    modes: Vec<ModeArg>,
+    /// Detection config to time instead of the OpenCV-equivalent one.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Run the OpenCV reference script on the same frames.
+    #[arg(long, value_enum, default_value = "auto")]
+    opencv: OpencvMode,
+    /// Python with opencv-python-headless (default: target/cv-venv/bin/python, then python3).
+    #[arg(long, value_name = "EXE")]
+    python: Option<PathBuf>,
+    /// The reference script (default: $BEADTRACK_SHARED/bench or ../shared/bench).
+    #[arg(long, value_name = "FILE")]
+    opencv_script: Option<PathBuf>,
+}
+
+fn parse_size(s: &str) -> Result<(usize, usize)> {
+    let (w, h) = s.split_once('x').with_context(|| format!("size {s:?} is not WxH"))?;
+    let (w, h): (usize, usize) = (w.trim().parse()?, h.trim().parse()?);
+    if w < 8 || h < 8 || w > 16384 || h > 16384 {
+        bail!("size {s} is outside 8..16384 per side");
+    }
+    Ok((w, h))
+}
+
+struct SizeSet {
+    width: usize,
+    height: usize,
+    frames: Vec<Frame<u16>>,
+}
+
+fn load_frames(args: &BenchArgs) -> Result<Vec<SizeSet>> {
+    let mut sets: Vec<SizeSet> = Vec::new();
+    match &args.frames {
+        None => {
+            for s in &args.sizes {
+                let (w, h) = parse_size(s)?;
+                let frames =
+                    (0..OPENCV_FRAMES_PER_SIZE).map(|i| beadtrack_sim::synthetic::bench_frame(w, h, i)).collect();
+                sets.push(SizeSet { width: w, height: h, frames });
+            }
+        }
+        Some(dir) => {
+            let files = beadtrack_io::expand_inputs(std::slice::from_ref(dir))?;
+            for f in files {
+                match beadtrack_io::read_frame(&f)? {
+                    AnyFrame::U16(fr) => {
+                        let (w, h) = (fr.width(), fr.height());
+                        match sets.iter_mut().find(|s| s.width == w && s.height == h) {
+                            Some(s) => s.frames.push(fr),
+                            None => sets.push(SizeSet { width: w, height: h, frames: vec![fr] }),
+                        }
+                    }
+                    other => eprintln!(
+                        "beadtrack bench: skipping {} ({} frame; the bench takes 16-bit)",
+                        f.display(),
+                        other.kind()
+                    ),
+                }
+            }
+            if sets.is_empty() {
+                bail!("no 16-bit PNG/TIFF frames in {}", dir.display());
+            }
+        }
+    }
+    Ok(sets)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+fn stages_of(mode: DetectionMode) -> &'static [&'static str] {
+    match mode {
+        DetectionMode::General => &["crop", "stretch", "median", "otsu", "canny", "hull", "rect", "moments", "total"],
+        DetectionMode::Straight => {
+            &["crop", "stretch", "median", "otsu", "morph", "canny", "hull", "hough", "rect", "moments", "total"]
+        }
+    }
+}
+
+fn time_set(cfg: &DetectConfig, mode: DetectionMode, set: &SizeSet, n: usize, warmup: usize) -> Result<Vec<Value>> {
+    let mut cfg = cfg.clone();
+    cfg.mode = mode;
+    let mut det = Detector::new(cfg)?;
+    det.set_timing(true);
+    for i in 0..warmup {
+        det.detect_u16(&set.frames[i % set.frames.len()])?;
+    }
+    let names = stages_of(mode);
+    let mut samples: Vec<Vec<f64>> = vec![Vec::with_capacity(n); names.len()];
+    for i in 0..n {
+        let frame = &set.frames[i % set.frames.len()];
+        let t0 = Instant::now();
+        det.detect_u16(frame)?;
+        let total = t0.elapsed().as_secs_f64();
+        let times = det.stage_times();
+        for (k, name) in names.iter().enumerate() {
+            let v = if *name == "total" {
+                total
+            } else {
+                times.named().iter().find(|(s, _)| s == name).map(|(_, t)| *t).unwrap_or(0.0)
+            };
+            samples[k].push(v * 1e3);
+        }
+    }
+    Ok(names
+        .iter()
+        .zip(samples.iter_mut())
+        .map(|(name, s)| {
+            let min = s.iter().copied().fold(f64::INFINITY, f64::min);
+            json!({
+                "tool": "beadtrack", "mode": mode.to_string(), "width": set.width, "height": set.height,
+                "stage": name, "median_ms": median(s), "min_ms": min, "frames": n,
+            })
+        })
+        .collect())
+}
+
+fn find_script(args: &BenchArgs) -> Option<PathBuf> {
+    if let Some(p) = &args.opencv_script {
+        return Some(p.clone());
+    }
+    let mut candidates = Vec::new();
+    if let Ok(s) = std::env::var("BEADTRACK_SHARED") {
+        candidates.push(Path::new(&s).join("bench/bench_opencv.py"));
+    }
+    candidates.push(PathBuf::from("../shared/bench/bench_opencv.py"));
+    candidates.into_iter().find(|p| p.is_file())
+}
+
+fn find_python(args: &BenchArgs) -> PathBuf {
+    if let Some(p) = &args.python {
+        return p.clone();
+    }
+    let venv = PathBuf::from("target/cv-venv/bin/python");
+    if venv.is_file() { venv } else { PathBuf::from("python3") }
+}
+
+fn has_cv2(python: &Path) -> bool {
+    Command::new(python).args(["-c", "import cv2, numpy"]).output().map(|o| o.status.success()).unwrap_or(false)
+}
+
+/// Runs the OpenCV script on exactly our frames: it reads `images/` beside
+/// itself, so it runs from a copy in a scratch folder holding our frames.
+fn run_opencv(args: &BenchArgs, sets: &[SizeSet], python: &Path, script: &Path) -> Result<Value> {
+    let work = std::env::temp_dir().join(format!("beadtrack-bench-opencv-{}", std::process::id()));
+    let images = work.join("images");
+    std::fs::create_dir_all(&images).with_context(|| format!("cannot create {}", images.display()))?;
+    let dir = script.parent().unwrap_or(Path::new("."));
+    for name in ["bench_opencv.py", "gen_images.py"] {
+        let src = dir.join(name);
+        std::fs::copy(&src, work.join(name)).with_context(|| format!("cannot copy {}", src.display()))?;
+    }
+    for s in sets {
+        for i in 0..OPENCV_FRAMES_PER_SIZE {
+            let f = &s.frames[i % s.frames.len()];
+            beadtrack_io::write_png_u16(&images.join(format!("weld_{}x{}_{i:02}_u16.png", s.width, s.height)), f)?;
+        }
+    }
+    let sizes: Vec<String> = sets.iter().map(|s| format!("{}x{}", s.width, s.height)).collect();
+    let out_json = work.join("opencv.json");
+    let out = Command::new(python)
+        .arg(work.join("bench_opencv.py"))
+        .args(["--sizes", &sizes.join(","), "--frames", &args.n.to_string(), "--warmup", &args.warmup.to_string()])
+        .args(["--rounds", "1", "--configs", "1T", "--json"])
+        .arg(&out_json)
+        .output()
+        .with_context(|| format!("cannot run {}", python.display()))?;
+    if !out.status.success() {
+        bail!("OpenCV bench failed: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let text = std::fs::read_to_string(&out_json)?;
+    let v: Value = serde_json::from_str(&text)?;
+    let _ = std::fs::remove_dir_all(&work);
+    Ok(v)
+}
+
+/// OpenCV's median time for the general-mode stages: total − morph − houghp.
+fn opencv_general_ms(res: &Value) -> Option<f64> {
+    let m = &res["median_ms"];
+    Some(m["total"].as_f64()? - m["morph"].as_f64()? - m["houghp"].as_f64()?)
+}
+
+/// Runs `beadtrack bench`.
+pub fn run(args: BenchArgs) -> Result<ExitCode> {
+    let cfg = match &args.config {
+        Some(p) => crate::load_config(Some(p))?,
+        None => DetectConfig::from_toml(OPENCV_BENCH_TOML)?,
+    };
+    if args.n == 0 {
+        bail!("--n must be at least 1");
+    }
+    let sets = load_frames(&args)?;
+    let mut results = Vec::new();
+    for set in &sets {
+        for m in &args.modes {
+            let mode = match m {
+                ModeArg::General => DetectionMode::General,
+                ModeArg::Straight => DetectionMode::Straight,
+            };
+            if !args.json {
+                eprintln!("timing {mode} mode at {}x{} ({} frames)...", set.width, set.height, args.n);
+            }
+            results.extend(time_set(&cfg, mode, set, args.n, args.warmup)?);
+        }
+    }
+    let python = find_python(&args);
+    let script = find_script(&args);
+    let opencv = match (args.opencv, &script) {
+        (OpencvMode::Never, _) => None,
+        (OpencvMode::Always, None) => bail!("bench_opencv.py not found; pass --opencv-script"),
+        (OpencvMode::Auto, None) => None,
+        (mode, Some(script)) => {
+            if has_cv2(&python) {
+                if !args.json {
+                    eprintln!("timing OpenCV ({}) on the same frames...", script.display());
+                }
+                Some(run_opencv(&args, &sets, &python, script)?)
+            } else if mode == OpencvMode::Always {
+                bail!("{} cannot import cv2; pip install opencv-python-headless numpy", python.display());
+            } else {
+                None
+            }
+        }
+    };
+    let mut ratios = Vec::new();
+    if let Some(cv) = &opencv {
+        for set in &sets {
+            let size = format!("{}x{}", set.width, set.height);
+            let cv_res = cv["results"]
+                .as_array()
+                .and_then(|a| a.iter().find(|r| r["size"] == size.as_str() && r["config"] == "1T"));
+            let ours = results.iter().find(|r| {
+                r["mode"] == "general" && r["stage"] == "total" && r["width"] == set.width && r["height"] == set.height
+            });
+            if let (Some(c), Some(o)) = (cv_res.and_then(opencv_general_ms), ours.and_then(|o| o["median_ms"].as_f64()))
+            {
+                ratios.push(json!({
+                    "width": set.width, "height": set.height, "beadtrack_general_ms": o,
+                    "opencv_general_ms": c, "ratio": o / c,
+                    "opencv_all_stages_ms": cv_res.and_then(|r| r["median_ms"]["total"].as_f64()),
+                }));
+            }
+        }
+    }
+    let report = json!({
+        "tool": "beadtrack",
+        "version": env!("CARGO_PKG_VERSION"),
+        "threads": 1,
+        "frames_source": args.frames.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "synthetic".into()),
+        "results": results,
+        "opencv": opencv,
+        "ratios": ratios,
+    });
+    if args.json {
+        println!("{report}");
+    } else {
+        print_table(&report);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_table(report: &Value) {
+    let empty = Vec::new();
+    let results = report["results"].as_array().unwrap_or(&empty);
+    let mut last = String::new();
+    for r in results {
+        let key = format!("{} mode, {}x{}", r["mode"].as_str().unwrap_or("?"), r["width"], r["height"]);
+        if key != last {
+            println!("\n{key} (ms per frame, median / min over {} frames)", r["frames"]);
+            last = key;
+        }
+        println!(
+            "  {:<8} {:>8.4} {:>8.4}",
+            r["stage"].as_str().unwrap_or("?"),
+            r["median_ms"].as_f64().unwrap_or(f64::NAN),
+            r["min_ms"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    match report["ratios"].as_array() {
+        Some(rs) if !rs.is_empty() => {
+            println!("\nbeside OpenCV {} (same frames, one thread, general-mode stages):", report["opencv"]["cv2"]);
+            for r in rs {
+                println!(
+                    "  {}x{}: beadtrack {:.3} ms, OpenCV {:.3} ms, ratio {:.2}",
+                    r["width"],
+                    r["height"],
+                    r["beadtrack_general_ms"].as_f64().unwrap_or(f64::NAN),
+                    r["opencv_general_ms"].as_f64().unwrap_or(f64::NAN),
+                    r["ratio"].as_f64().unwrap_or(f64::NAN)
+                );
+            }
+        }
+        _ => println!("\n(OpenCV reference not run: needs python3 with opencv-python-headless and bench_opencv.py)"),
+    }
+}

@@ -1,0 +1,193 @@
+//! `beadtrack detect`: the vision pipeline over files and folders, JSON Lines out.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use beadtrack_core::{AnyFrame, BeadDetection, DetectionMode};
+use beadtrack_vision::Detector;
+use clap::{Args, ValueEnum};
+use serde_json::{Value, json};
+
+use crate::overlay;
+
+/// Detection mode on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Section 4.2: Otsu-Canny, convex hull, minimum-area rectangle (default).
+    General,
+    /// Section 4.1: binarise, morphology, Canny, Hough, axis-aligned rectangle.
+    Straight,
+}
+
+/// Output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    /// One JSON object per frame (JSON Lines; schema in docs/detect-json.md).
+    Json,
+    /// One human-readable line per frame.
+    Text,
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  beadtrack detect data/samples
+  beadtrack detect --mode straight --config my.toml frame_001.tif
+  beadtrack detect --stages out/stages --overlay out/overlay data/samples/weld_320x256_0_u16.png
+
+Coordinates in the output are pixels of the cropped region (the --stages
+images); add roi.x, roi.y for frame coordinates. A frame without a bead gives
+\"found\": false with a reason; a file that cannot be read gives an \"error\"
+line, the others are still processed, and the exit status is 1.")]
+pub struct DetectArgs {
+    /// Frame files (PNG, TIFF; 8/16-bit or float) or folders of them.
+    #[arg(required = true, value_name = "PATH")]
+    paths: Vec<PathBuf>,
+    /// Pipeline; overrides `mode` in the config file.
+    #[arg(long, value_enum)]
+    mode: Option<ModeArg>,
+    /// Detection config (TOML); see `beadtrack --show-default-config`.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Write `<stem>.overlay.png` per frame here, in the thesis's marker
+    /// convention (1 green asterisk, 2 blue plus, 3 yellow square, 4 magenta
+    /// diamond, image centre cyan pentagram; hull, rectangle, edges).
+    #[arg(long, value_name = "DIR")]
+    overlay: Option<PathBuf>,
+    /// Write every intermediate image here as `<stem>.<stage>.png` for stages
+    /// crop, stretch, median, binary, morph, edges (crop keeps the frame's
+    /// depth; float crops are TIFF).
+    #[arg(long, value_name = "DIR")]
+    stages: Option<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "json")]
+    format: Format,
+    /// Shorthand for `--format json`.
+    #[arg(long, conflicts_with = "format")]
+    json: bool,
+}
+
+/// The JSON record of one frame.
+pub fn record(file: &Path, frame: &AnyFrame, det: &BeadDetection) -> Value {
+    let mut v = serde_json::to_value(det).unwrap_or_else(|e| json!({ "serialise_error": e.to_string() }));
+    if let Value::Object(m) = &mut v {
+        let rect = det.rect.map(|r| json!(r.vertices));
+        m.insert("rect".into(), rect.unwrap_or(Value::Null));
+        m.insert("file".into(), json!(file.display().to_string()));
+        m.insert("width".into(), json!(frame.width()));
+        m.insert("height".into(), json!(frame.height()));
+        m.insert("sample".into(), json!(frame.kind()));
+    }
+    v
+}
+
+fn text_line(file: &Path, det: &BeadDetection) -> String {
+    if det.found {
+        let c = det.center.unwrap_or_default();
+        format!(
+            "{}: bead, centre ({:.1}, {:.1}) px, length {:.1} px, width {:.1} px, orientation {:.1} deg, otsu {} eta {:.2}, {} edges",
+            file.display(),
+            c.x,
+            c.y,
+            det.length_px,
+            det.width_px,
+            det.orientation_deg,
+            det.otsu_level,
+            det.separability,
+            det.edge_pixels
+        )
+    } else {
+        format!("{}: no bead ({:?})", file.display(), det.no_bead)
+    }
+}
+
+fn stem(p: &Path) -> String {
+    p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "frame".into())
+}
+
+fn write_stages(dir: &Path, stem: &str, det: &Detector) -> Result<()> {
+    let s = det.stage_images();
+    if let Some(crop) = &s.crop {
+        beadtrack_io::write_frame(&dir.join(format!("{stem}.crop")), crop)?;
+    }
+    for (name, img) in [
+        ("stretch", &s.stretch),
+        ("median", &s.median),
+        ("binary", &s.binary),
+        ("morph", &s.morph),
+        ("edges", &s.edges),
+    ] {
+        beadtrack_io::write_png_u8(&dir.join(format!("{stem}.{name}.png")), img)?;
+    }
+    Ok(())
+}
+
+/// Runs `beadtrack detect`.
+pub fn run(args: DetectArgs) -> Result<ExitCode> {
+    let mut cfg = crate::load_config(args.config.as_deref())?;
+    if let Some(m) = args.mode {
+        cfg.mode = match m {
+            ModeArg::General => DetectionMode::General,
+            ModeArg::Straight => DetectionMode::Straight,
+        };
+    }
+    let mut detector = Detector::new(cfg).context("invalid detection config")?;
+    for dir in [&args.stages, &args.overlay].into_iter().flatten() {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let files = beadtrack_io::expand_inputs(&args.paths)?;
+    if files.is_empty() {
+        anyhow::bail!("no PNG or TIFF frames found in {:?}", args.paths);
+    }
+    let format = if args.json { Format::Json } else { args.format };
+    let want_images = args.stages.is_some() || args.overlay.is_some();
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut failed = 0usize;
+    let mut found = 0usize;
+    for file in &files {
+        let outcome = beadtrack_io::read_frame(file).map_err(anyhow::Error::from).and_then(|frame| {
+            let det = if want_images { detector.detect_with_stages(&frame) } else { detector.detect(&frame) }
+                .with_context(|| format!("{}", file.display()))?;
+            Ok((frame, det))
+        });
+        match outcome {
+            Ok((frame, det)) => {
+                found += usize::from(det.found);
+                let st = stem(file);
+                if let Some(dir) = &args.stages {
+                    write_stages(dir, &st, &detector)?;
+                }
+                if let Some(dir) = &args.overlay {
+                    let centre = beadtrack_core::Point2::new(
+                        (frame.width() as f64 - 1.0) / 2.0 - det.roi.x as f64,
+                        (frame.height() as f64 - 1.0) / 2.0 - det.roi.y as f64,
+                    );
+                    let img =
+                        overlay::render(&detector.stage_images().stretch, &detector.stage_images().edges, &det, centre);
+                    overlay::save(&img, &dir.join(format!("{st}.overlay.png")))?;
+                }
+                match format {
+                    Format::Json => writeln!(out, "{}", record(file, &frame, &det))?,
+                    Format::Text => writeln!(out, "{}", text_line(file, &det))?,
+                }
+            }
+            Err(e) => {
+                failed += 1;
+                eprintln!("beadtrack: error: {e:#}");
+                match format {
+                    Format::Json => writeln!(
+                        out,
+                        "{}",
+                        json!({ "file": file.display().to_string(), "found": false, "error": format!("{e:#}") })
+                    )?,
+                    Format::Text => writeln!(out, "{}: error: {e:#}", file.display())?,
+                }
+            }
+        }
+    }
+    out.flush()?;
+    eprintln!("beadtrack: {} frames, bead found in {}, {} unreadable", files.len(), found, failed);
+    Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
+}

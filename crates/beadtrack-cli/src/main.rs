@@ -1,0 +1,105 @@
+//! `beadtrack`: weld bead detection and tracking from infrared (or any grey) frames.
+
+mod bench;
+mod detect;
+mod overlay;
+
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use beadtrack_vision::DetectConfig;
+use clap::{Parser, Subcommand};
+
+/// The commented default configuration, also the reference for `DetectConfig::default()`.
+pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../configs/default.toml");
+
+const ABOUT: &str = "Weld bead tracking with an infrared (or any grey-scale) camera.
+
+beadtrack finds the weld bead in each frame with the pipeline of the thesis
+\"Weld bead tracking by use of an infrared vision system\" (2014, chapter 4):
+crop, contrast stretch, median filter, Otsu, morphology, Canny, then either
+Hough lines and an axis-aligned rectangle (straight mode) or the convex hull
+and a minimum-area rectangle (general mode, the default).";
+
+const AFTER_HELP: &str = "Examples:
+  beadtrack detect data/samples                     one JSON line per frame
+  beadtrack detect --stages out/ --overlay out/ frame.png
+  beadtrack --show-default-config > my.toml         every parameter, commented
+  beadtrack detect --config my.toml frames/
+  beadtrack bench --json                            per-stage timings";
+
+#[derive(Debug, Parser)]
+#[command(name = "beadtrack", version, about = ABOUT, after_help = AFTER_HELP)]
+struct Cli {
+    /// Print the default detection config (commented TOML) and exit.
+    #[arg(long)]
+    show_default_config: bool,
+
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Detect the bead in frames (PNG/TIFF, 8/16-bit or float) and print JSON Lines.
+    Detect(detect::DetectArgs),
+    /// Time every stage on synthetic or given frames; optionally beside OpenCV.
+    Bench(bench::BenchArgs),
+}
+
+/// Loads a detection config file, or the defaults.
+pub fn load_config(path: Option<&std::path::Path>) -> Result<DetectConfig> {
+    match path {
+        None => Ok(DetectConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read config {}", p.display()))?;
+            DetectConfig::from_toml(&text).with_context(|| format!("in config {}", p.display()))
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = if cli.show_default_config {
+        print!("{DEFAULT_CONFIG_TOML}");
+        Ok(ExitCode::SUCCESS)
+    } else {
+        match cli.command {
+            Some(Command::Detect(a)) => detect::run(a),
+            Some(Command::Bench(a)) => bench::run(a),
+            None => {
+                eprintln!("beadtrack: no command given; try `beadtrack --help`");
+                Ok(ExitCode::from(2))
+            }
+        }
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("beadtrack: error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commented_default_config_is_the_default() {
+        assert_eq!(DetectConfig::from_toml(DEFAULT_CONFIG_TOML).unwrap(), DetectConfig::default());
+    }
+
+    #[test]
+    fn shipped_configs_parse() {
+        let text = include_str!("../../../configs/opencv-bench.toml");
+        DetectConfig::from_toml(text).unwrap();
+    }
+
+    #[test]
+    fn cli_definition_is_consistent() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
+}

@@ -1,0 +1,396 @@
+//! Canny edge detection with hysteresis (thesis sections 4.1.5 and 4.2.1).
+//!
+//! Gradient: 3×3 Sobel with replicated borders, magnitude `|gx| + |gy|` (L1)
+//! or `sqrt(gx² + gy²)` (L2), as OpenCV's `Canny(aperture 3)`. Non-maximum
+//! suppression quantises the direction with tan 22.5° in integer arithmetic
+//! and compares with the two neighbours across the edge; hysteresis keeps
+//! weak pixels (`m > low`) 8-connected to strong ones (`m > high`).
+//!
+//! Written by hand: imageproc's `canny` follows only 6 of 8 neighbours in
+//! hysteresis and panics on `low = 0`. With [`NmsTies::OpenCv`] the edge map
+//! is identical to `cv2.Canny`; OpenCV breaks plateaus asymmetrically (`>` on
+//! one side, `>=` on the other), so [`NmsTies::Symmetric`] keeps a pixel that
+//! is `>=` both neighbours and `>` one of them, which makes the edge map of a
+//! mirrored image the mirror of the edge map.
+//!
+//! The high threshold is the thesis's Otsu level, MATLAB's percentile rule
+//! ([`percentile_high_threshold`]) or a fixed value; low = 0.4 × high.
+
+use beadtrack_core::Frame;
+use serde::{Deserialize, Serialize};
+
+/// Gradient magnitude norm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GradientNorm {
+    /// `|gx| + |gy|` (OpenCV default).
+    #[default]
+    L1,
+    /// `sqrt(gx² + gy²)`.
+    L2,
+}
+
+/// Non-maximum suppression on plateaus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NmsTies {
+    /// As OpenCV: `m > previous && m >= next`.
+    #[default]
+    #[serde(rename = "opencv")]
+    OpenCv,
+    /// Mirror-symmetric: `m >= both && m > one of them`.
+    Symmetric,
+}
+
+/// Thresholds and rules for one Canny run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CannyParams {
+    /// Low hysteresis threshold (gradient magnitude).
+    pub low: f64,
+    /// High hysteresis threshold (gradient magnitude).
+    pub high: f64,
+    /// Magnitude norm.
+    pub norm: GradientNorm,
+    /// Plateau rule.
+    pub ties: NmsTies,
+}
+
+/// Reusable memory for [`canny`].
+#[derive(Debug, Default, Clone)]
+pub struct CannyScratch {
+    vsum: Vec<i32>,
+    vdiff: Vec<i32>,
+    dx: Vec<i16>,
+    dy: Vec<i16>,
+    /// Magnitudes (L1, or squared L2) with a one-pixel zero border.
+    mag: Vec<i32>,
+    map: Vec<u8>,
+    stack: Vec<u32>,
+    width: usize,
+    height: usize,
+    norm: GradientNorm,
+}
+
+/// tan(22.5°) in Q15, as OpenCV.
+const TG22: i64 = 13573;
+const SHIFT: u32 = 15;
+
+/// Sobel gradients and magnitudes of `src` into the scratch buffers.
+pub fn gradient(src: &Frame<u8>, norm: GradientNorm, s: &mut CannyScratch) {
+    let (w, h) = (src.width(), src.height());
+    s.width = w;
+    s.height = h;
+    s.norm = norm;
+    s.dx.clear();
+    s.dx.resize(w * h, 0);
+    s.dy.clear();
+    s.dy.resize(w * h, 0);
+    s.mag.clear();
+    s.mag.resize((w + 2) * (h + 2), 0);
+    if w == 0 || h == 0 {
+        return;
+    }
+    s.vsum.clear();
+    s.vsum.resize(w + 2, 0);
+    s.vdiff.clear();
+    s.vdiff.resize(w + 2, 0);
+    for y in 0..h {
+        let a = src.row(y.saturating_sub(1));
+        let b = src.row(y);
+        let c = src.row((y + 1).min(h - 1));
+        {
+            let (vs, vd) = (&mut s.vsum[1..=w], &mut s.vdiff[1..=w]);
+            for x in 0..w {
+                let (a, b, c) = (i32::from(a[x]), i32::from(b[x]), i32::from(c[x]));
+                vs[x] = a + 2 * b + c;
+                vd[x] = c - a;
+            }
+        }
+        s.vsum[0] = s.vsum[1];
+        s.vsum[w + 1] = s.vsum[w];
+        s.vdiff[0] = s.vdiff[1];
+        s.vdiff[w + 1] = s.vdiff[w];
+        let dxr = &mut s.dx[y * w..(y + 1) * w];
+        let dyr = &mut s.dy[y * w..(y + 1) * w];
+        let magr = &mut s.mag[(y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w];
+        let (vs, vd) = (&s.vsum, &s.vdiff);
+        for x in 0..w {
+            let gx = vs[x + 2] - vs[x];
+            let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
+            dxr[x] = gx as i16;
+            dyr[x] = gy as i16;
+            magr[x] = match norm {
+                GradientNorm::L1 => gx.abs() + gy.abs(),
+                GradientNorm::L2 => gx * gx + gy * gy,
+            };
+        }
+    }
+}
+
+/// The largest gradient magnitude of the last [`gradient`] call.
+pub fn max_magnitude(s: &CannyScratch) -> f64 {
+    let m = s.mag.iter().copied().max().unwrap_or(0);
+    match s.norm {
+        GradientNorm::L1 => f64::from(m),
+        GradientNorm::L2 => f64::from(m).sqrt(),
+    }
+}
+
+/// MATLAB `edge(I, 'canny')`'s default high threshold, applied to our
+/// gradient: normalise the magnitude by its maximum, take a 64-bin histogram,
+/// and return `k / 64 × max`, with `k` the first (1-based) bin where the
+/// cumulative count exceeds `not_edge_fraction` of the pixels.
+pub fn percentile_high_threshold(s: &CannyScratch, not_edge_fraction: f64) -> f64 {
+    let max = max_magnitude(s);
+    if max <= 0.0 {
+        return 0.0;
+    }
+    let (w, h) = (s.width, s.height);
+    let mut hist = [0u64; 64];
+    for y in 0..h {
+        let row = &s.mag[(y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w];
+        for &m in row {
+            let v = match s.norm {
+                GradientNorm::L1 => f64::from(m),
+                GradientNorm::L2 => f64::from(m).sqrt(),
+            } / max;
+            hist[((v * 63.0).round() as usize).min(63)] += 1;
+        }
+    }
+    let limit = not_edge_fraction * (w * h) as f64;
+    let mut cum = 0u64;
+    for (i, &c) in hist.iter().enumerate() {
+        cum += c;
+        if cum as f64 > limit {
+            return (i + 1) as f64 / 64.0 * max;
+        }
+    }
+    max
+}
+
+/// Integer thresholds as OpenCV forms them (squared for L2, then floored).
+fn int_threshold(t: f64, norm: GradientNorm) -> i64 {
+    let t = t.clamp(0.0, 32767.0);
+    match norm {
+        GradientNorm::L1 => t.floor() as i64,
+        GradientNorm::L2 => (t * t).floor() as i64,
+    }
+}
+
+/// Non-maximum suppression and hysteresis on the gradient of the last
+/// [`gradient`] call. Writes 255 for edges into `dst`; returns the edge count.
+pub fn hysteresis(s: &mut CannyScratch, params: CannyParams, dst: &mut Frame<u8>) -> usize {
+    let (w, h) = (s.width, s.height);
+    dst.reshape(w, h);
+    dst.as_mut_slice().fill(0);
+    if w == 0 || h == 0 {
+        return 0;
+    }
+    let (lo_f, hi_f) = if params.low > params.high { (params.high, params.low) } else { (params.low, params.high) };
+    let low = int_threshold(lo_f, params.norm);
+    let high = int_threshold(hi_f, params.norm);
+    let mw = w + 2;
+    s.map.clear();
+    s.map.resize(mw * (h + 2), 0);
+    s.stack.clear();
+    let symmetric = params.ties == NmsTies::Symmetric;
+    for y in 0..h {
+        let row = (y + 1) * mw + 1;
+        for x in 0..w {
+            let j = row + x;
+            let m = i64::from(s.mag[j]);
+            if m <= low {
+                continue;
+            }
+            let xs = i64::from(s.dx[y * w + x]);
+            let ys = i64::from(s.dy[y * w + x]);
+            let ax = xs.abs();
+            let ay = ys.abs() << SHIFT;
+            let tg22x = ax * TG22;
+            let (p, n) = if ay < tg22x {
+                (j - 1, j + 1)
+            } else {
+                let tg67x = tg22x + (ax << (SHIFT + 1));
+                if ay > tg67x {
+                    (j - mw, j + mw)
+                } else {
+                    let sgn: isize = if (xs ^ ys) < 0 { -1 } else { 1 };
+                    ((j as isize - mw as isize - sgn) as usize, (j as isize + mw as isize + sgn) as usize)
+                }
+            };
+            let (mp, mn) = (i64::from(s.mag[p]), i64::from(s.mag[n]));
+            let diagonal = n != j + 1 && n != j + mw;
+            let keep = if symmetric {
+                m >= mp && m >= mn && (m > mp || m > mn)
+            } else if diagonal {
+                m > mp && m > mn
+            } else {
+                m > mp && m >= mn
+            };
+            if !keep {
+                continue;
+            }
+            if m > high {
+                s.map[j] = 2;
+                s.stack.push(j as u32);
+            } else {
+                s.map[j] = 1;
+            }
+        }
+    }
+    let offs =
+        [-(mw as isize) - 1, -(mw as isize), -(mw as isize) + 1, -1, 1, mw as isize - 1, mw as isize, mw as isize + 1];
+    while let Some(j) = s.stack.pop() {
+        for o in offs {
+            let k = (j as isize + o) as usize;
+            if s.map[k] == 1 {
+                s.map[k] = 2;
+                s.stack.push(k as u32);
+            }
+        }
+    }
+    let mut count = 0;
+    for y in 0..h {
+        let src = &s.map[(y + 1) * mw + 1..(y + 1) * mw + 1 + w];
+        for (o, &v) in dst.row_mut(y).iter_mut().zip(src) {
+            if v == 2 {
+                *o = 255;
+                count += 1;
+            }
+        }
+    }
+    count
+}
+
+/// Canny edge map of `src` into `dst` (255 = edge); returns the edge count.
+///
+/// ```
+/// use beadtrack_core::Frame;
+/// use beadtrack_vision::canny::{canny, CannyParams, CannyScratch, GradientNorm, NmsTies};
+/// // A vertical step edge.
+/// let src = Frame::from_vec(8, 6, (0..48).map(|i| if i % 8 < 4 { 20 } else { 220 }).collect()).unwrap();
+/// let p = CannyParams { low: 40.0, high: 100.0, norm: GradientNorm::L1, ties: NmsTies::OpenCv };
+/// let mut edges = Frame::default();
+/// let n = canny(&src, p, &mut CannyScratch::default(), &mut edges);
+/// assert_eq!(n, 6); // one pixel per row
+/// ```
+pub fn canny(src: &Frame<u8>, params: CannyParams, scratch: &mut CannyScratch, dst: &mut Frame<u8>) -> usize {
+    gradient(src, params.norm, scratch);
+    hysteresis(scratch, params, dst)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(low: f64, high: f64, ties: NmsTies) -> CannyParams {
+        CannyParams { low, high, norm: GradientNorm::L1, ties }
+    }
+
+    fn mirror_x(f: &Frame<u8>) -> Frame<u8> {
+        let (w, h) = (f.width(), f.height());
+        Frame::from_vec(w, h, (0..w * h).map(|i| f.as_slice()[(i / w) * w + (w - 1 - i % w)]).collect()).unwrap()
+    }
+
+    fn transpose(f: &Frame<u8>) -> Frame<u8> {
+        let (w, h) = (f.width(), f.height());
+        Frame::from_vec(h, w, (0..w * h).map(|i| f.as_slice()[(i % h) * w + i / h]).collect()).unwrap()
+    }
+
+    /// A half-plane edge through the centre at `angle_deg`, with an anti-aliased ramp.
+    fn step(angle_deg: f64, n: usize) -> Frame<u8> {
+        let (c, s) = (angle_deg.to_radians().cos(), angle_deg.to_radians().sin());
+        let ctr = (n as f64 - 1.0) / 2.0;
+        Frame::from_vec(
+            n,
+            n,
+            (0..n * n)
+                .map(|i| {
+                    let (x, y) = ((i % n) as f64 - ctr, (i / n) as f64 - ctr);
+                    let d = x * c + y * s + 0.3;
+                    (40.0 + 160.0 * (d + 0.5).clamp(0.0, 1.0)).round() as u8
+                })
+                .collect(),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn symmetric_ties_mirror_exactly_in_all_eight_directions() {
+        for k in 0..8 {
+            let img = step(45.0 * k as f64, 33);
+            let mut s = CannyScratch::default();
+            let (mut a, mut b) = (Frame::default(), Frame::default());
+            let p = params(40.0, 100.0, NmsTies::Symmetric);
+            let na = canny(&img, p, &mut s, &mut a);
+            canny(&mirror_x(&img), p, &mut s, &mut b);
+            assert_eq!(mirror_x(&a), b, "direction {k}");
+            canny(&transpose(&img), p, &mut s, &mut b);
+            assert_eq!(transpose(&a), b, "direction {k} transposed");
+            assert!(na >= 30, "direction {k}: only {na} edge pixels");
+        }
+    }
+
+    #[test]
+    fn every_direction_gives_a_thin_connected_line() {
+        for k in 0..8 {
+            let img = step(45.0 * k as f64, 33);
+            let mut e = Frame::default();
+            canny(&img, params(40.0, 100.0, NmsTies::OpenCv), &mut CannyScratch::default(), &mut e);
+            // Every row (or column, for near-horizontal edges) that the edge crosses holds 1 or 2 edge pixels.
+            let horizontal = k % 4 == 2;
+            let lines = if horizontal { transpose(&e) } else { e.clone() };
+            for y in 1..32 {
+                let n = lines.row(y).iter().filter(|&&v| v == 255).count();
+                assert!((1..=2).contains(&n), "direction {k} line {y}: {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn zero_low_threshold_does_not_panic_and_flat_images_have_no_edges() {
+        let flat = Frame::filled(16, 16, 128u8);
+        let mut e = Frame::default();
+        assert_eq!(canny(&flat, params(0.0, 0.0, NmsTies::OpenCv), &mut CannyScratch::default(), &mut e), 0);
+        let one = Frame::filled(1, 1, 9u8);
+        assert_eq!(canny(&one, params(0.0, 1.0, NmsTies::OpenCv), &mut CannyScratch::default(), &mut e), 0);
+    }
+
+    #[test]
+    fn hysteresis_follows_diagonal_neighbours() {
+        // A steep edge whose contrast drops below the high threshold after row 6:
+        // its weak part joins the strong part only through corner neighbours
+        // in many rows, and must survive to the bottom.
+        let mut img = step(30.0, 33);
+        for y in 0..33 {
+            let k = (1.0 - (y as f64 - 4.0).clamp(0.0, 12.0) / 16.0).clamp(0.25, 1.0);
+            for v in img.row_mut(y) {
+                *v = (40.0 + f64::from(*v - 40) * k).round() as u8;
+            }
+        }
+        let mut s = CannyScratch::default();
+        let (mut both, mut strong) = (Frame::default(), Frame::default());
+        let p = params(60.0, 400.0, NmsTies::OpenCv);
+        canny(&img, p, &mut s, &mut both);
+        canny(&img, params(400.0, 400.0, NmsTies::OpenCv), &mut s, &mut strong);
+        assert!(strong.row(20).iter().all(|&v| v == 0), "weak part must be below the high threshold");
+        for y in 1..32 {
+            let map: String = (0..33)
+                .map(|r| both.row(r).iter().map(|&v| if v == 255 { '#' } else { '.' }).collect::<String>() + "\n")
+                .collect();
+            assert!(both.row(y).contains(&255), "row {y} lost\n{map}");
+        }
+    }
+
+    #[test]
+    fn percentile_rule_scales_with_contrast() {
+        let a = step(30.0, 33);
+        let b = Frame::from_vec(33, 33, a.as_slice().iter().map(|&v| v / 2).collect()).unwrap();
+        let mut s = CannyScratch::default();
+        gradient(&a, GradientNorm::L1, &mut s);
+        let ta = percentile_high_threshold(&s, 0.7);
+        gradient(&b, GradientNorm::L1, &mut s);
+        let tb = percentile_high_threshold(&s, 0.7);
+        assert!(ta > 0.0 && (ta / tb - 2.0).abs() < 0.1, "{ta} {tb}");
+    }
+}

@@ -1,0 +1,291 @@
+//! Hough transform, peak picking and line segments with MATLAB's semantics
+//! (`hough`, `houghpeaks`, `houghlines`; thesis section 4.1.6).
+//!
+//! - θ runs from −90° up to (not including) 90° in `theta_resolution_deg`
+//!   steps; ρ = x cos θ + y sin θ with 0-based x (column) and y (row), over
+//!   `[-q, q]·rho_res` where `q = ceil(hypot(w − 1, h − 1) / rho_res)`.
+//! - Peaks: the largest remaining cell (first in column-major order on ties,
+//!   as MATLAB's `max(H(:))`), kept if `>= threshold`; its neighbourhood is
+//!   zeroed, wrapping across θ = ±90° with ρ mirrored, since H(ρ, −90°) is
+//!   H(−ρ, 90°).
+//! - Segments: the pixels that voted for a peak, sorted along the line's
+//!   longer extent, split at gaps longer than `fill_gap`, and kept when at
+//!   least `min_length` long.
+
+use beadtrack_core::{Frame, Point2};
+
+/// The accumulator and its axes.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HoughAccumulator {
+    /// Votes, row-major by ρ: `votes[rho_index * theta.len() + theta_index]`.
+    pub votes: Vec<u32>,
+    /// θ of each column, degrees.
+    pub theta_deg: Vec<f64>,
+    /// ρ of each row, pixels.
+    pub rho: Vec<f64>,
+}
+
+impl HoughAccumulator {
+    /// Votes in cell (ρ index, θ index).
+    pub fn at(&self, r: usize, t: usize) -> u32 {
+        self.votes[r * self.theta_deg.len() + t]
+    }
+    /// ρ bin of a point for θ index `t` (MATLAB's rounding).
+    fn rho_bin(&self, x: f64, y: f64, cos_sin: (f64, f64)) -> isize {
+        let n = self.rho.len();
+        let first = self.rho[0];
+        let last = self.rho[n - 1];
+        let slope = if n > 1 { (n - 1) as f64 / (last - first) } else { 0.0 };
+        (slope * (x * cos_sin.0 + y * cos_sin.1 - first)).round() as isize
+    }
+}
+
+/// θ values of MATLAB's `hough`: `linspace(-90, 0, ceil(90/res) + 1)` mirrored, without +90.
+pub fn theta_axis(theta_resolution_deg: f64) -> Vec<f64> {
+    let n = (90.0 / theta_resolution_deg).ceil() as usize;
+    let neg: Vec<f64> = (0..=n).map(|i| -90.0 + 90.0 * i as f64 / n as f64).collect();
+    let mut out = neg.clone();
+    // Append -theta for the interior negative values, in increasing order.
+    out.extend(neg[1..n].iter().rev().map(|t| -t));
+    out
+}
+
+/// MATLAB `hough(BW)` over the set pixels of `mask`.
+pub fn hough(mask: &Frame<u8>, theta_resolution_deg: f64, rho_resolution_px: f64) -> HoughAccumulator {
+    let (w, h) = (mask.width(), mask.height());
+    let d = (((w.max(1) - 1) as f64).powi(2) + ((h.max(1) - 1) as f64).powi(2)).sqrt();
+    let q = (d / rho_resolution_px).ceil() as usize;
+    let nrho = 2 * q + 1;
+    let rho: Vec<f64> = (0..nrho)
+        .map(|i| {
+            if nrho > 1 {
+                -(q as f64) * rho_resolution_px + 2.0 * q as f64 * rho_resolution_px * i as f64 / (nrho - 1) as f64
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let theta_deg = theta_axis(theta_resolution_deg);
+    let nt = theta_deg.len();
+    let mut acc = HoughAccumulator { votes: vec![0; nrho * nt], theta_deg, rho };
+    let cs: Vec<(f64, f64)> = acc.theta_deg.iter().map(|t| (t.to_radians().cos(), t.to_radians().sin())).collect();
+    for y in 0..h {
+        for (x, &v) in mask.row(y).iter().enumerate() {
+            if v == 0 {
+                continue;
+            }
+            for (t, &c) in cs.iter().enumerate() {
+                let r = acc.rho_bin(x as f64, y as f64, c);
+                if (0..nrho as isize).contains(&r) {
+                    acc.votes[r as usize * nt + t] += 1;
+                }
+            }
+        }
+    }
+    acc
+}
+
+/// MATLAB's default `NHoodSize`: the smallest odd size ≥ size(H)/50.
+pub fn default_nhood(acc: &HoughAccumulator) -> [usize; 2] {
+    let f = |n: usize| {
+        let v = n as f64 / 50.0;
+        (2.0 * (v / 2.0).ceil() + 1.0).max(1.0) as usize
+    };
+    [f(acc.rho.len()), f(acc.theta_deg.len())]
+}
+
+/// A peak: indices into the accumulator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HoughPeak {
+    /// ρ index.
+    pub rho_index: usize,
+    /// θ index.
+    pub theta_index: usize,
+}
+
+/// MATLAB `houghpeaks(H, num_peaks, 'Threshold', threshold, 'NHoodSize', nhood)`.
+pub fn hough_peaks(acc: &HoughAccumulator, num_peaks: usize, threshold: f64, nhood: [usize; 2]) -> Vec<HoughPeak> {
+    let (nr, nt) = (acc.rho.len(), acc.theta_deg.len());
+    let mut h = acc.votes.clone();
+    let mut peaks = Vec::new();
+    let (hr, ht) = ((nhood[0] / 2) as isize, (nhood[1] / 2) as isize);
+    while peaks.len() < num_peaks {
+        // First maximum in column-major (θ-major) order.
+        let mut best = (0u32, 0usize, 0usize);
+        let mut found = false;
+        for t in 0..nt {
+            for r in 0..nr {
+                let v = h[r * nt + t];
+                if !found || v > best.0 {
+                    best = (v, r, t);
+                    found = true;
+                }
+            }
+        }
+        if !found || f64::from(best.0) < threshold || best.0 == 0 {
+            break;
+        }
+        let (p, q) = (best.1 as isize, best.2 as isize);
+        peaks.push(HoughPeak { rho_index: best.1, theta_index: best.2 });
+        for dq in -ht..=ht {
+            for dp in -hr..=hr {
+                let (mut rr, mut tt) = (p + dp, q + dq);
+                if rr < 0 || rr >= nr as isize {
+                    continue;
+                }
+                if tt < 0 {
+                    tt += nt as isize;
+                    rr = nr as isize - 1 - rr;
+                } else if tt >= nt as isize {
+                    tt -= nt as isize;
+                    rr = nr as isize - 1 - rr;
+                }
+                if (0..nt as isize).contains(&tt) && (0..nr as isize).contains(&rr) {
+                    h[rr as usize * nt + tt as usize] = 0;
+                }
+            }
+        }
+    }
+    peaks
+}
+
+/// A line segment found by [`hough_lines`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoughLine {
+    /// First endpoint (0-based pixel coordinates).
+    pub point1: Point2,
+    /// Second endpoint.
+    pub point2: Point2,
+    /// θ of the peak, degrees.
+    pub theta_deg: f64,
+    /// ρ of the peak, pixels.
+    pub rho: f64,
+}
+
+/// MATLAB `houghlines(BW, T, R, peaks, 'FillGap', fill_gap, 'MinLength', min_length)`.
+pub fn hough_lines(
+    mask: &Frame<u8>,
+    acc: &HoughAccumulator,
+    peaks: &[HoughPeak],
+    fill_gap: f64,
+    min_length: f64,
+) -> Vec<HoughLine> {
+    let mut pixels: Vec<(f64, f64)> = Vec::new();
+    for y in 0..mask.height() {
+        for (x, &v) in mask.row(y).iter().enumerate() {
+            if v != 0 {
+                pixels.push((x as f64, y as f64));
+            }
+        }
+    }
+    let mut lines = Vec::new();
+    let mut on_line: Vec<(f64, f64)> = Vec::new();
+    for peak in peaks {
+        let theta = acc.theta_deg[peak.theta_index];
+        let cs = (theta.to_radians().cos(), theta.to_radians().sin());
+        on_line.clear();
+        on_line.extend(pixels.iter().copied().filter(|&(x, y)| acc.rho_bin(x, y, cs) == peak.rho_index as isize));
+        if on_line.is_empty() {
+            continue;
+        }
+        let span = |f: fn(&(f64, f64)) -> f64| {
+            let it = on_line.iter().map(f);
+            it.clone().fold(f64::NEG_INFINITY, f64::max) - it.fold(f64::INFINITY, f64::min)
+        };
+        let (row_span, col_span) = (span(|p| p.1), span(|p| p.0));
+        if row_span > col_span {
+            on_line.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)));
+        } else {
+            on_line.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        }
+        let gap_sq = fill_gap * fill_gap;
+        let min_sq = min_length * min_length;
+        let mut start = 0;
+        for i in 0..on_line.len() {
+            let last = i + 1 == on_line.len();
+            let gap = !last && {
+                let (a, b) = (on_line[i], on_line[i + 1]);
+                (b.0 - a.0).powi(2) + (b.1 - a.1).powi(2) > gap_sq
+            };
+            if gap || last {
+                let (p1, p2) = (on_line[start], on_line[i]);
+                if (p2.0 - p1.0).powi(2) + (p2.1 - p1.1).powi(2) >= min_sq {
+                    lines.push(HoughLine {
+                        point1: Point2::new(p1.0, p1.1),
+                        point2: Point2::new(p2.0, p2.1),
+                        theta_deg: theta,
+                        rho: acc.rho[peak.rho_index],
+                    });
+                }
+                start = i + 1;
+            }
+        }
+    }
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn draw(w: usize, h: usize, pts: impl IntoIterator<Item = (usize, usize)>) -> Frame<u8> {
+        let mut m = Frame::filled(w, h, 0u8);
+        for (x, y) in pts {
+            m.as_mut_slice()[y * w + x] = 255;
+        }
+        m
+    }
+
+    #[test]
+    fn theta_axis_matches_matlab() {
+        let t = theta_axis(1.0);
+        assert_eq!(t.len(), 180);
+        assert_eq!(t[0], -90.0);
+        assert_eq!(t[90], 0.0);
+        assert_eq!(t[179], 89.0);
+        assert_eq!(theta_axis(45.0), vec![-90.0, -45.0, 0.0, 45.0]);
+    }
+
+    #[test]
+    fn vertical_line_peaks_at_theta_zero() {
+        let m = draw(40, 30, (0..30).map(|y| (12, y)));
+        let acc = hough(&m, 1.0, 1.0);
+        let peaks = hough_peaks(&acc, 1, 0.5 * 30.0, default_nhood(&acc));
+        assert_eq!(peaks.len(), 1);
+        assert_eq!(acc.theta_deg[peaks[0].theta_index], 0.0);
+        assert_eq!(acc.rho[peaks[0].rho_index], 12.0);
+        let lines = hough_lines(&m, &acc, &peaks, 20.0, 10.0);
+        assert_eq!(lines.len(), 1);
+        assert_eq!((lines[0].point1, lines[0].point2), (Point2::new(12.0, 0.0), Point2::new(12.0, 29.0)));
+    }
+
+    #[test]
+    fn gaps_split_segments_and_short_ones_drop() {
+        let m = draw(60, 10, (0..20).chain(40..60).map(|x| (x, 5)).chain([(30, 5)]));
+        let acc = hough(&m, 1.0, 1.0);
+        let peaks = hough_peaks(&acc, 1, 1.0, [1, 1]);
+        let lines = hough_lines(&m, &acc, &peaks, 5.0, 10.0);
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        let lines = hough_lines(&m, &acc, &peaks, 30.0, 10.0);
+        assert_eq!(lines.len(), 1);
+    }
+
+    #[test]
+    fn suppression_wraps_across_plus_minus_ninety() {
+        // A horizontal line votes at θ = -90° (ρ = -20) and almost as much at
+        // θ = 89° (ρ ≈ 20), the far end of the θ axis: one line, one peak.
+        let m = draw(50, 50, (0..50).map(|x| (x, 20)));
+        let acc = hough(&m, 1.0, 1.0);
+        let max = f64::from(*acc.votes.iter().max().unwrap());
+        let t89 = acc.theta_deg.len() - 1;
+        let r20 = acc.rho.iter().position(|&r| r == 20.0).unwrap();
+        assert!(f64::from(acc.at(r20, t89)) >= 0.5 * max, "the test needs a strong cell at 89°");
+        let peaks = hough_peaks(&acc, 5, 0.5 * max, default_nhood(&acc));
+        assert_eq!(
+            peaks.len(),
+            1,
+            "{:?}",
+            peaks.iter().map(|p| (acc.rho[p.rho_index], acc.theta_deg[p.theta_index])).collect::<Vec<_>>()
+        );
+    }
+}

@@ -1,0 +1,179 @@
+//! Otsu's threshold and its separability (thesis section 4.1.3).
+//!
+//! The level maximises the between-class variance σ²_B over an 8-bit
+//! histogram. Separability η = σ²_B / σ²_total (MATLAB `graythresh`'s second
+//! output): 1 for a perfectly two-level image, 0 when nothing separates.
+//!
+//! The arithmetic follows OpenCV's `THRESH_OTSU` step by step, so the level
+//! is identical to `cv2.threshold` (ties go to the first maximum). MATLAB
+//! averages tied maxima instead; [`Otsu::matlab_level`] gives that value.
+
+use beadtrack_core::Frame;
+
+/// Result of Otsu's method.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Otsu {
+    /// Threshold: pixels `> level` are foreground (OpenCV convention).
+    pub level: u8,
+    /// Separability η = σ²_B(level) / σ²_total, 0..1; 0 for a constant image.
+    pub separability: f64,
+    /// MATLAB `graythresh` level, normalised to 0..1 (mean of tied maxima).
+    pub matlab_level: f64,
+}
+
+/// 256-bin histogram of an 8-bit frame.
+pub fn histogram_u8(src: &Frame<u8>, hist: &mut [u32; 256]) {
+    hist.fill(0);
+    // Four sub-histograms hide the store-to-load latency of repeated values.
+    let mut sub = [[0u32; 256]; 4];
+    let chunks = src.as_slice().chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        sub[0][c[0] as usize] += 1;
+        sub[1][c[1] as usize] += 1;
+        sub[2][c[2] as usize] += 1;
+        sub[3][c[3] as usize] += 1;
+    }
+    for &v in rest {
+        sub[0][v as usize] += 1;
+    }
+    for (i, h) in hist.iter_mut().enumerate() {
+        *h = sub[0][i] + sub[1][i] + sub[2][i] + sub[3][i];
+    }
+}
+
+/// Otsu's threshold from a 256-bin histogram.
+///
+/// ```
+/// use beadtrack_vision::otsu::otsu_from_histogram;
+/// let mut h = [0u32; 256];
+/// h[20] = 50;
+/// h[200] = 50;
+/// let o = otsu_from_histogram(&h);
+/// assert_eq!(o.level, 20);
+/// assert!((o.separability - 1.0).abs() < 1e-12);
+/// ```
+pub fn otsu_from_histogram(hist: &[u32; 256]) -> Otsu {
+    let total: u64 = hist.iter().map(|&c| u64::from(c)).sum();
+    if total == 0 {
+        return Otsu { level: 0, separability: 0.0, matlab_level: 0.0 };
+    }
+    let scale = 1.0 / total as f64;
+    let mut mu = 0.0f64;
+    for (i, &c) in hist.iter().enumerate() {
+        mu += i as f64 * f64::from(c);
+    }
+    mu *= scale;
+    let mut var_total = 0.0f64;
+    for (i, &c) in hist.iter().enumerate() {
+        let d = i as f64 - mu;
+        var_total += d * d * f64::from(c);
+    }
+    var_total *= scale;
+
+    // OpenCV's loop (thresh.cpp, getThreshVal_Otsu_8u), including its epsilon guard.
+    let eps = f64::from(f32::EPSILON);
+    let (mut mu1, mut q1) = (0.0f64, 0.0f64);
+    let mut max_sigma = 0.0f64;
+    let mut max_val = 0usize;
+    for (i, &c) in hist.iter().enumerate() {
+        let p_i = f64::from(c) * scale;
+        mu1 *= q1;
+        q1 += p_i;
+        let q2 = 1.0 - q1;
+        if q1.min(q2) < eps || q1.max(q2) > 1.0 - eps {
+            continue;
+        }
+        mu1 = (mu1 + i as f64 * p_i) / q1;
+        let mu2 = (mu - q1 * mu1) / q2;
+        let sigma = q1 * q2 * (mu1 - mu2) * (mu1 - mu2);
+        if sigma > max_sigma {
+            max_sigma = sigma;
+            max_val = i;
+        }
+    }
+    let separability = if var_total > 0.0 { (max_sigma / var_total).clamp(0.0, 1.0) } else { 0.0 };
+    let matlab_level = matlab_graythresh_level(hist, total);
+    Otsu { level: max_val as u8, separability, matlab_level }
+}
+
+/// MATLAB `graythresh`'s level with its own formula
+/// σ²_B = (μ_T ω − μ)² / (ω (1 − ω)) and its tie rule (mean of the maxima).
+fn matlab_graythresh_level(hist: &[u32; 256], total: u64) -> f64 {
+    let n = total as f64;
+    let mut omega = [0.0f64; 256];
+    let mut mu = [0.0f64; 256];
+    let (mut w, mut m) = (0.0, 0.0);
+    for i in 0..256 {
+        let p = f64::from(hist[i]) / n;
+        w += p;
+        m += p * (i + 1) as f64;
+        omega[i] = w;
+        mu[i] = m;
+    }
+    let mu_t = m;
+    let mut best = f64::NEG_INFINITY;
+    let (mut count, mut sum) = (0usize, 0usize);
+    for i in 0..256 {
+        let d = omega[i] * (1.0 - omega[i]);
+        if d <= 0.0 {
+            continue;
+        }
+        let s = (mu_t * omega[i] - mu[i]).powi(2) / d;
+        if s > best {
+            best = s;
+            count = 1;
+            sum = i;
+        } else if s == best {
+            count += 1;
+            sum += i;
+        }
+    }
+    if count == 0 { 0.0 } else { sum as f64 / count as f64 / 255.0 }
+}
+
+/// Binarises: 255 where `src > level`, else 0.
+pub fn binarize(src: &Frame<u8>, level: u8, dst: &mut Frame<u8>) {
+    dst.reshape(src.width(), src.height());
+    for (o, &v) in dst.as_mut_slice().iter_mut().zip(src.as_slice()) {
+        *o = if v > level { 255 } else { 0 };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constant_histogram_has_no_separability() {
+        let mut h = [0u32; 256];
+        h[77] = 1000;
+        let o = otsu_from_histogram(&h);
+        assert_eq!(o.separability, 0.0);
+    }
+
+    #[test]
+    fn level_separates_two_gaussians() {
+        let mut h = [0u32; 256];
+        for (i, c) in h.iter_mut().enumerate() {
+            let a = (-((i as f64 - 60.0) / 10.0).powi(2) / 2.0).exp();
+            let b = (-((i as f64 - 180.0) / 10.0).powi(2) / 2.0).exp();
+            *c = (1000.0 * (a + b)) as u32;
+        }
+        let o = otsu_from_histogram(&h);
+        // The empty gap between the modes is a plateau of equal σ²_B: OpenCV takes
+        // its first level, MATLAB the mean of the plateau.
+        assert!((90..=100).contains(&o.level), "{o:?}");
+        assert!((110.0..=130.0).contains(&(o.matlab_level * 255.0)), "{o:?}");
+        assert!(o.separability > 0.9, "{o:?}");
+    }
+
+    #[test]
+    fn histogram_counts_every_pixel() {
+        let f = Frame::from_vec(7, 3, (0..21).map(|i| (i * 13 % 256) as u8).collect()).unwrap();
+        let mut h = [0u32; 256];
+        histogram_u8(&f, &mut h);
+        assert_eq!(h.iter().sum::<u32>(), 21);
+        assert_eq!(h[13], 1);
+    }
+}

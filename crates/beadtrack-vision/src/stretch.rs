@@ -1,0 +1,305 @@
+//! Contrast stretch: MATLAB `stretchlim` then `imadjust` (thesis section 4.1.2).
+//!
+//! [`stretch_limits`] finds the sample values below which `low_fraction` and
+//! above which `1 - high_fraction` of the pixels lie, from a histogram with
+//! one bin per count for `u8`/`u16` (MATLAB uses 256 and 65536 bins), so a
+//! 14-bit IR frame keeps its full precision. [`adjust_to_u8`] maps
+//! `[low, high]` onto the 8-bit working range with a gamma curve.
+//!
+//! MATLAB rules kept: the low limit is the first value whose cumulative
+//! fraction exceeds `low_fraction`; the high limit the first whose cumulative
+//! fraction reaches `high_fraction`; when both coincide (a flat frame) the
+//! limits are the full range of the type. Float frames have no fixed range,
+//! so their histogram has 65536 bins spread over the frame's own min..max.
+
+use beadtrack_core::{Frame, FrameView, Pixel, PixelKind};
+
+use crate::config::StretchConfig;
+
+/// Stretch limits in the frame's own sample units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StretchLimits {
+    /// Values at or below this map to the output low end.
+    pub low: f64,
+    /// Values at or above this map to the output high end.
+    pub high: f64,
+}
+
+/// Bins of the float-frame histogram.
+const FLOAT_BINS: usize = 65536;
+
+/// Reusable histogram memory for [`stretch_limits`].
+#[derive(Debug, Default, Clone)]
+pub struct StretchScratch {
+    hist: Vec<u32>,
+    lut: Vec<u8>,
+}
+
+/// Finds the first bin where the cumulative fraction crosses each tolerance.
+fn limits_from_hist(hist: &[u32], total: u64, low_fraction: f64, high_fraction: f64) -> Option<(usize, usize)> {
+    let n = total as f64;
+    let mut cum = 0u64;
+    let mut low = None;
+    let mut high = None;
+    for (i, &c) in hist.iter().enumerate() {
+        cum += u64::from(c);
+        let cdf = cum as f64 / n;
+        if low.is_none() && cdf > low_fraction {
+            low = Some(i);
+        }
+        if cdf >= high_fraction {
+            high = Some(i);
+            break;
+        }
+    }
+    Some((low?, high?))
+}
+
+/// MATLAB `stretchlim` on an integer frame. `offset` is the smallest value
+/// in the view; `hist[i]` counts the value `offset + i`.
+fn int_limits(hist: &[u32], offset: usize, total: u64, full_max: f64, cfg: &StretchConfig) -> StretchLimits {
+    match limits_from_hist(hist, total, cfg.low_fraction, cfg.high_fraction) {
+        Some((lo, hi)) if lo != hi => StretchLimits { low: (offset + lo) as f64, high: (offset + hi) as f64 },
+        _ => StretchLimits { low: 0.0, high: full_max },
+    }
+}
+
+/// Stretch limits of an 8- or 16-bit view, MATLAB `stretchlim` semantics.
+///
+/// The histogram spans only the view's min..max, so a 14-bit frame touches a
+/// few thousand bins rather than 65536.
+pub fn stretch_limits_int<T: IntSample>(
+    view: &FrameView<'_, T>,
+    cfg: &StretchConfig,
+    scratch: &mut StretchScratch,
+) -> StretchLimits {
+    let (min, max) = int_min_max(view);
+    let span = max - min + 1;
+    let hist = &mut scratch.hist;
+    hist.clear();
+    hist.resize(span, 0);
+    for row in view.rows() {
+        for &v in row {
+            hist[v.index() - min] += 1;
+        }
+    }
+    int_limits(hist, min, view.pixel_count() as u64, T::FULL_MAX, cfg)
+}
+
+/// Integer samples with a histogram bin per value.
+pub trait IntSample: Pixel {
+    /// Largest value of the type (MATLAB's full range).
+    const FULL_MAX: f64;
+    /// The value as a bin index.
+    fn index(self) -> usize;
+}
+impl IntSample for u8 {
+    const FULL_MAX: f64 = 255.0;
+    #[inline]
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+impl IntSample for u16 {
+    const FULL_MAX: f64 = 65535.0;
+    #[inline]
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+fn int_min_max<T: IntSample>(view: &FrameView<'_, T>) -> (usize, usize) {
+    // Written as a fold over rows of plain slices so that it vectorises.
+    let mut min = usize::MAX;
+    let mut max = 0usize;
+    for row in view.rows() {
+        let (rmin, rmax) = row.iter().fold((T::FULL_MAX as usize, 0usize), |(a, b), &v| {
+            let i = v.index();
+            (a.min(i), b.max(i))
+        });
+        min = min.min(rmin);
+        max = max.max(rmax);
+    }
+    (min, max)
+}
+
+/// Float samples: finite check and min/max.
+fn float_min_max<T: Pixel>(view: &FrameView<'_, T>) -> Result<(f64, f64), (usize, usize, usize)> {
+    let mut min = f64::INFINITY;
+    let mut max = f64::NEG_INFINITY;
+    let mut bad = 0usize;
+    let mut first = (0, 0);
+    for (y, row) in view.rows().enumerate() {
+        for (x, &v) in row.iter().enumerate() {
+            let f = v.to_f64();
+            if f.is_finite() {
+                min = min.min(f);
+                max = max.max(f);
+            } else {
+                if bad == 0 {
+                    first = (x, y);
+                }
+                bad += 1;
+            }
+        }
+    }
+    if bad > 0 { Err((bad, first.0, first.1)) } else { Ok((min, max)) }
+}
+
+/// Stretch limits of a float view. Errors with (count, x, y) of non-finite samples.
+pub fn stretch_limits_float<T: Pixel>(
+    view: &FrameView<'_, T>,
+    cfg: &StretchConfig,
+    scratch: &mut StretchScratch,
+) -> Result<StretchLimits, (usize, usize, usize)> {
+    let (min, max) = float_min_max(view)?;
+    if max <= min {
+        return Ok(StretchLimits { low: min, high: min });
+    }
+    let scale = (FLOAT_BINS - 1) as f64 / (max - min);
+    let hist = &mut scratch.hist;
+    hist.clear();
+    hist.resize(FLOAT_BINS, 0);
+    for row in view.rows() {
+        for &v in row {
+            hist[((v.to_f64() - min) * scale).round() as usize] += 1;
+        }
+    }
+    let step = (max - min) / (FLOAT_BINS - 1) as f64;
+    Ok(match limits_from_hist(hist, view.pixel_count() as u64, cfg.low_fraction, cfg.high_fraction) {
+        Some((lo, hi)) if lo != hi => StretchLimits { low: min + lo as f64 * step, high: min + hi as f64 * step },
+        _ => StretchLimits { low: min, high: max },
+    })
+}
+
+/// The imadjust curve at one value: output in 0..1.
+#[inline]
+fn curve(v: f64, lim: StretchLimits, cfg: &StretchConfig) -> f64 {
+    let t = if lim.high > lim.low { ((v - lim.low) / (lim.high - lim.low)).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if cfg.gamma == 1.0 { t } else { t.powf(cfg.gamma) };
+    cfg.out_low + (cfg.out_high - cfg.out_low) * t
+}
+
+#[inline]
+fn to_u8(v: f64) -> u8 {
+    // Round half away from zero, as MATLAB's im2uint8.
+    (v * 255.0).round().clamp(0.0, 255.0) as u8
+}
+
+/// MATLAB `imadjust(I, [low high], [out_low out_high], gamma)` into an 8-bit
+/// frame, through a lookup table over the view's value range.
+pub fn adjust_int_to_u8<T: IntSample>(
+    view: &FrameView<'_, T>,
+    lim: StretchLimits,
+    cfg: &StretchConfig,
+    scratch: &mut StretchScratch,
+    dst: &mut Frame<u8>,
+) {
+    let (min, max) = int_min_max(view);
+    let lut = &mut scratch.lut;
+    lut.clear();
+    lut.extend((min..=max).map(|v| to_u8(curve(v as f64, lim, cfg))));
+    dst.reshape(view.width(), view.height());
+    let w = view.width();
+    for (y, row) in view.rows().enumerate() {
+        let out = &mut dst.as_mut_slice()[y * w..(y + 1) * w];
+        for (o, &v) in out.iter_mut().zip(row) {
+            *o = lut[v.index() - min];
+        }
+    }
+}
+
+/// MATLAB `imadjust` of a float view into an 8-bit frame.
+pub fn adjust_float_to_u8<T: Pixel>(
+    view: &FrameView<'_, T>,
+    lim: StretchLimits,
+    cfg: &StretchConfig,
+    dst: &mut Frame<u8>,
+) {
+    dst.reshape(view.width(), view.height());
+    let w = view.width();
+    for (y, row) in view.rows().enumerate() {
+        let out = &mut dst.as_mut_slice()[y * w..(y + 1) * w];
+        for (o, &v) in out.iter_mut().zip(row) {
+            *o = to_u8(curve(v.to_f64(), lim, cfg));
+        }
+    }
+}
+
+/// MATLAB's normalised `stretchlim` output `[low high]` (0..1 of the type's range)
+/// for integer kinds; for floats the limits are returned as they are.
+pub fn normalised(lim: StretchLimits, kind: PixelKind) -> [f64; 2] {
+    let full = match kind {
+        PixelKind::U8 => 255.0,
+        PixelKind::U16 => 65535.0,
+        PixelKind::F32 | PixelKind::F64 => 1.0,
+    };
+    [lim.low / full, lim.high / full]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame16(w: usize, h: usize, f: impl Fn(usize) -> u16) -> Frame<u16> {
+        Frame::from_vec(w, h, (0..w * h).map(f).collect()).unwrap()
+    }
+
+    #[test]
+    fn limits_follow_the_cumulative_rule() {
+        // Values 0..99, one each: 1 % lies at or below 0, so low is 1 (first cdf > 0.01);
+        // cdf reaches 0.99 at value 98.
+        let f = frame16(100, 1, |i| i as u16 + 5000);
+        let mut s = StretchScratch::default();
+        let lim = stretch_limits_int(&f.as_view(), &StretchConfig::default(), &mut s);
+        assert_eq!(lim, StretchLimits { low: 5001.0, high: 5098.0 });
+    }
+
+    #[test]
+    fn flat_frame_gets_the_full_range() {
+        let f = frame16(8, 8, |_| 1234);
+        let mut s = StretchScratch::default();
+        let lim = stretch_limits_int(&f.as_view(), &StretchConfig::default(), &mut s);
+        assert_eq!(lim, StretchLimits { low: 0.0, high: 65535.0 });
+    }
+
+    #[test]
+    fn adjust_maps_limits_to_the_ends_without_losing_16_bit_steps() {
+        // 14-bit counts 6000..6255: a 1-count step must survive to 8 bits.
+        let f = frame16(256, 1, |i| 6000 + i as u16);
+        let lim = StretchLimits { low: 6000.0, high: 6255.0 };
+        let mut s = StretchScratch::default();
+        let mut out = Frame::default();
+        adjust_int_to_u8(&f.as_view(), lim, &StretchConfig::default(), &mut s, &mut out);
+        let expect: Vec<u8> = (0..=255).collect();
+        assert_eq!(out.as_slice(), &expect[..]);
+    }
+
+    #[test]
+    fn gamma_bends_the_curve() {
+        let cfg = StretchConfig { gamma: 2.0, ..Default::default() };
+        let lim = StretchLimits { low: 0.0, high: 1.0 };
+        assert!((curve(0.5, lim, &cfg) - 0.25).abs() < 1e-12);
+        let cfg = StretchConfig { gamma: 0.5, out_low: 0.2, out_high: 0.6, ..Default::default() };
+        assert!((curve(0.25, lim, &cfg) - (0.2 + 0.4 * 0.5)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn float_frames_report_non_finite_samples() {
+        let mut v = vec![0.5f32; 12];
+        v[7] = f32::NAN;
+        v[9] = f32::INFINITY;
+        let f = Frame::from_vec(4, 3, v).unwrap();
+        let mut s = StretchScratch::default();
+        let err = stretch_limits_float(&f.as_view(), &StretchConfig::default(), &mut s).unwrap_err();
+        assert_eq!(err, (2, 3, 1));
+    }
+
+    #[test]
+    fn float_limits_match_the_integer_rule_on_integer_valued_data() {
+        let f = Frame::from_vec(100, 1, (0..100).map(|i| i as f64).collect()).unwrap();
+        let mut s = StretchScratch::default();
+        let lim = stretch_limits_float(&f.as_view(), &StretchConfig::default(), &mut s).unwrap();
+        assert!((lim.low - 1.0).abs() < 0.01 && (lim.high - 98.0).abs() < 0.01, "{lim:?}");
+    }
+}
