@@ -96,11 +96,20 @@ pub struct StretchConfig {
     pub out_high: f64,
     /// imadjust gamma: 1 linear, < 1 favours bright, > 1 favours dark values.
     pub gamma: f64,
+    /// `matlab` (default), `direct` or `opencv`: how values are rounded to 8 bits.
+    pub rounding: crate::stretch::StretchRounding,
 }
 
 impl Default for StretchConfig {
     fn default() -> Self {
-        StretchConfig { low_fraction: 0.01, high_fraction: 0.99, out_low: 0.0, out_high: 1.0, gamma: 1.0 }
+        StretchConfig {
+            low_fraction: 0.01,
+            high_fraction: 0.99,
+            out_low: 0.0,
+            out_high: 1.0,
+            gamma: 1.0,
+            rounding: crate::stretch::StretchRounding::Matlab,
+        }
     }
 }
 
@@ -341,6 +350,13 @@ impl DetectConfig {
         check((0.0..=1.0).contains(&s.out_low), "stretch.out_low", s.out_low, "0..1")?;
         check((0.0..=1.0).contains(&s.out_high), "stretch.out_high", s.out_high, "0..1")?;
         check(s.gamma.is_finite() && s.gamma > 0.0, "stretch.gamma", s.gamma, "a number > 0")?;
+        check(
+            s.rounding != crate::stretch::StretchRounding::OpenCv
+                || (s.gamma == 1.0 && s.out_low == 0.0 && s.out_high == 1.0),
+            "stretch.rounding",
+            "opencv",
+            "opencv rounding is linear: it needs gamma = 1, out_low = 0, out_high = 1",
+        )?;
         check(
             self.median.size % 2 == 1 && self.median.size <= 31,
             "median.size",

@@ -13,6 +13,7 @@
 //!   least `min_length` long.
 
 use beadtrack_core::{Frame, Point2};
+use serde::{Deserialize, Serialize};
 
 /// The accumulator and its axes.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -30,14 +31,28 @@ impl HoughAccumulator {
     pub fn at(&self, r: usize, t: usize) -> u32 {
         self.votes[r * self.theta_deg.len() + t]
     }
-    /// ρ bin of a point for θ index `t` (MATLAB's rounding).
+    /// `houghlines` membership: ρ index of a point, `round((x cosd θ + y sind θ − ρ₀) · slope)`,
+    /// halves away from zero.
     fn rho_bin(&self, x: f64, y: f64, cos_sin: (f64, f64)) -> isize {
-        let n = self.rho.len();
-        let first = self.rho[0];
-        let last = self.rho[n - 1];
-        let slope = if n > 1 { (n - 1) as f64 / (last - first) } else { 0.0 };
-        (slope * (x * cos_sin.0 + y * cos_sin.1 - first)).round() as isize
+        (self.slope() * (x * cos_sin.0 + y * cos_sin.1 - self.rho[0])).round() as isize
     }
+    /// Bins per pixel of ρ.
+    fn slope(&self) -> f64 {
+        let n = self.rho.len();
+        if n > 1 { (n - 1) as f64 / (self.rho[n - 1] - self.rho[0]) } else { 0.0 }
+    }
+}
+
+/// `cosd` as Octave and MATLAB compute it: `cos((θ/180)·π)`, exactly 0 at odd multiples of 90°.
+pub fn cosd(theta_deg: f64) -> f64 {
+    let i = theta_deg / 180.0;
+    if (i + 0.5).fract() == 0.0 { 0.0 } else { (i * std::f64::consts::PI).cos() }
+}
+
+/// `sind` as Octave and MATLAB compute it: `sin((θ/180)·π)`, exactly 0 at multiples of 180°.
+pub fn sind(theta_deg: f64) -> f64 {
+    let i = theta_deg / 180.0;
+    if i.fract() == 0.0 { 0.0 } else { (i * std::f64::consts::PI).sin() }
 }
 
 /// θ values of MATLAB's `hough`: `linspace(-90, 0, ceil(90/res) + 1)` mirrored, without +90.
@@ -68,14 +83,26 @@ pub fn hough(mask: &Frame<u8>, theta_resolution_deg: f64, rho_resolution_px: f64
     let theta_deg = theta_axis(theta_resolution_deg);
     let nt = theta_deg.len();
     let mut acc = HoughAccumulator { votes: vec![0; nrho * nt], theta_deg, rho };
-    let cs: Vec<(f64, f64)> = acc.theta_deg.iter().map(|t| (t.to_radians().cos(), t.to_radians().sin())).collect();
+    // The vote rule of Octave's `hough` (the MATLAB oracle we test against):
+    // φ = (90 − θ)·π/180, ρ = cos φ·y + sin φ·x, bin = floor((ρ − ρ₀)·slope + 0.5).
+    // These particular roundings decide ties such as y/2 at θ = 30°.
+    let cs: Vec<(f64, f64)> = acc
+        .theta_deg
+        .iter()
+        .map(|t| {
+            let phi = (90.0 - t) * std::f64::consts::PI / 180.0;
+            (phi.sin(), phi.cos())
+        })
+        .collect();
+    let (rho0, slope) = (acc.rho[0], acc.slope());
     for y in 0..h {
         for (x, &v) in mask.row(y).iter().enumerate() {
             if v == 0 {
                 continue;
             }
-            for (t, &c) in cs.iter().enumerate() {
-                let r = acc.rho_bin(x as f64, y as f64, c);
+            let (xf, yf) = (x as f64, y as f64);
+            for (t, &(sx, cy)) in cs.iter().enumerate() {
+                let r = ((cy * yf + sx * xf - rho0) * slope + 0.5).floor() as isize;
                 if (0..nrho as isize).contains(&r) {
                     acc.votes[r as usize * nt + t] += 1;
                 }
@@ -162,6 +189,17 @@ pub struct HoughLine {
     pub rho: f64,
 }
 
+/// How `houghlines` orders the pixels of one peak before it cuts them at gaps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HoughPixelOrder {
+    /// MATLAB: by (x, y) when the column span ≥ the row span, else by (y, x).
+    #[default]
+    Matlab,
+    /// Octave's image package: the opposite choice. Only for testing against Octave.
+    Octave,
+}
+
 /// MATLAB `houghlines(BW, T, R, peaks, 'FillGap', fill_gap, 'MinLength', min_length)`.
 pub fn hough_lines(
     mask: &Frame<u8>,
@@ -169,6 +207,18 @@ pub fn hough_lines(
     peaks: &[HoughPeak],
     fill_gap: f64,
     min_length: f64,
+) -> Vec<HoughLine> {
+    hough_lines_ordered(mask, acc, peaks, fill_gap, min_length, HoughPixelOrder::Matlab)
+}
+
+/// [`hough_lines`] with a chosen pixel order.
+pub fn hough_lines_ordered(
+    mask: &Frame<u8>,
+    acc: &HoughAccumulator,
+    peaks: &[HoughPeak],
+    fill_gap: f64,
+    min_length: f64,
+    order: HoughPixelOrder,
 ) -> Vec<HoughLine> {
     let mut pixels: Vec<(f64, f64)> = Vec::new();
     for y in 0..mask.height() {
@@ -182,7 +232,7 @@ pub fn hough_lines(
     let mut on_line: Vec<(f64, f64)> = Vec::new();
     for peak in peaks {
         let theta = acc.theta_deg[peak.theta_index];
-        let cs = (theta.to_radians().cos(), theta.to_radians().sin());
+        let cs = (cosd(theta), sind(theta));
         on_line.clear();
         on_line.extend(pixels.iter().copied().filter(|&(x, y)| acc.rho_bin(x, y, cs) == peak.rho_index as isize));
         if on_line.is_empty() {
@@ -193,7 +243,11 @@ pub fn hough_lines(
             it.clone().fold(f64::NEG_INFINITY, f64::max) - it.fold(f64::INFINITY, f64::min)
         };
         let (row_span, col_span) = (span(|p| p.1), span(|p| p.0));
-        if row_span > col_span {
+        let by_row = match order {
+            HoughPixelOrder::Matlab => row_span > col_span,
+            HoughPixelOrder::Octave => col_span > row_span,
+        };
+        if by_row {
             on_line.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)));
         } else {
             on_line.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));

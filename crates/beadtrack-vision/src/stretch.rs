@@ -172,22 +172,64 @@ pub fn stretch_limits_float<T: Pixel>(
     })
 }
 
-/// The imadjust curve at one value: output in 0..1.
+/// MATLAB's imadjust curve on a normalised value `x` (0..1 of the type's
+/// range): clamp to `[low_in, high_in]`, rescale, raise to gamma, map onto
+/// `[low_out, high_out]`.
 #[inline]
-fn curve(v: f64, lim: StretchLimits, cfg: &StretchConfig) -> f64 {
-    let t = if lim.high > lim.low { ((v - lim.low) / (lim.high - lim.low)).clamp(0.0, 1.0) } else { 0.0 };
-    let t = if cfg.gamma == 1.0 { t } else { t.powf(cfg.gamma) };
-    cfg.out_low + (cfg.out_high - cfg.out_low) * t
+pub fn imadjust_curve(x: f64, low_in: f64, high_in: f64, low_out: f64, high_out: f64, gamma: f64) -> f64 {
+    let t = if high_in > low_in { (x.clamp(low_in, high_in) - low_in) / (high_in - low_in) } else { 0.0 };
+    let t = if gamma == 1.0 { t } else { t.powf(gamma) };
+    low_out + (high_out - low_out) * t
+}
+
+/// How the stretched value becomes an 8-bit sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StretchRounding {
+    /// MATLAB's chain `im2uint8(imadjust(I, ...))`: 16-bit frames are adjusted
+    /// to 16 bits first (`round(65535 v)`), then `round(x / 257)`; halves away from zero.
+    #[default]
+    Matlab,
+    /// One rounding, `round(255 v)`, halves away from zero.
+    Direct,
+    /// The OpenCV idiom `convertScaleAbs(subtract(I, lo), 255 / (hi - lo))`:
+    /// float32 product, halves to even. Linear only (gamma 1, full output range).
+    #[serde(rename = "opencv")]
+    OpenCv,
 }
 
 #[inline]
-fn to_u8(v: f64) -> u8 {
-    // Round half away from zero, as MATLAB's im2uint8.
-    (v * 255.0).round().clamp(0.0, 255.0) as u8
+fn round_to_u8(out: f64, full_max: f64, rounding: StretchRounding) -> u8 {
+    match rounding {
+        StretchRounding::Matlab if full_max > 255.0 => {
+            let wide = (out * full_max).round().clamp(0.0, full_max);
+            (wide / 257.0).round().clamp(0.0, 255.0) as u8
+        }
+        _ => (out * 255.0).round().clamp(0.0, 255.0) as u8,
+    }
 }
 
-/// MATLAB `imadjust(I, [low high], [out_low out_high], gamma)` into an 8-bit
-/// frame, through a lookup table over the view's value range.
+#[inline]
+fn opencv_u8(v: f64, lim: StretchLimits) -> u8 {
+    let span = if lim.high > lim.low { lim.high - lim.low } else { 1.0 };
+    let alpha = (255.0 / span) as f32;
+    let d = (v - lim.low).max(0.0) as f32;
+    (d * alpha).round_ties_even().clamp(0.0, 255.0) as u8
+}
+
+/// The 8-bit value of one sample under a stretch.
+#[inline]
+fn stretch_sample(v: f64, lim: StretchLimits, full_max: f64, cfg: &StretchConfig) -> u8 {
+    if cfg.rounding == StretchRounding::OpenCv {
+        return opencv_u8(v, lim);
+    }
+    let out =
+        imadjust_curve(v / full_max, lim.low / full_max, lim.high / full_max, cfg.out_low, cfg.out_high, cfg.gamma);
+    round_to_u8(out, full_max, cfg.rounding)
+}
+
+/// `imadjust(I, stretchlim(I))` into an 8-bit frame, through a lookup table
+/// over the view's value range.
 pub fn adjust_int_to_u8<T: IntSample>(
     view: &FrameView<'_, T>,
     lim: StretchLimits,
@@ -198,7 +240,7 @@ pub fn adjust_int_to_u8<T: IntSample>(
     let (min, max) = int_min_max(view);
     let lut = &mut scratch.lut;
     lut.clear();
-    lut.extend((min..=max).map(|v| to_u8(curve(v as f64, lim, cfg))));
+    lut.extend((min..=max).map(|v| stretch_sample(v as f64, lim, T::FULL_MAX, cfg)));
     dst.reshape(view.width(), view.height());
     let w = view.width();
     for (y, row) in view.rows().enumerate() {
@@ -206,6 +248,46 @@ pub fn adjust_int_to_u8<T: IntSample>(
         for (o, &v) in out.iter_mut().zip(row) {
             *o = lut[v.index() - min];
         }
+    }
+}
+
+/// MATLAB `imadjust(I, [low_in high_in], [low_out high_out], gamma)` keeping
+/// the sample type (limits normalised to 0..1 of the type's range).
+pub fn imadjust<T: IntSample + FromIndex>(
+    src: &Frame<T>,
+    low_in: f64,
+    high_in: f64,
+    low_out: f64,
+    high_out: f64,
+    gamma: f64,
+) -> Frame<T> {
+    let full = T::FULL_MAX;
+    let lut: Vec<T> = (0..=full as usize)
+        .map(|v| {
+            T::from_index(
+                (imadjust_curve(v as f64 / full, low_in, high_in, low_out, high_out, gamma) * full)
+                    .round()
+                    .clamp(0.0, full) as usize,
+            )
+        })
+        .collect();
+    let data = src.as_slice().iter().map(|v| lut[v.index()]).collect();
+    Frame::from_vec(src.width(), src.height(), data).unwrap_or_default()
+}
+
+/// Integer samples built from a bin index.
+pub trait FromIndex {
+    /// The sample for a bin index (saturating).
+    fn from_index(i: usize) -> Self;
+}
+impl FromIndex for u8 {
+    fn from_index(i: usize) -> Self {
+        i.min(255) as u8
+    }
+}
+impl FromIndex for u16 {
+    fn from_index(i: usize) -> Self {
+        i.min(65535) as u16
     }
 }
 
@@ -221,7 +303,13 @@ pub fn adjust_float_to_u8<T: Pixel>(
     for (y, row) in view.rows().enumerate() {
         let out = &mut dst.as_mut_slice()[y * w..(y + 1) * w];
         for (o, &v) in out.iter_mut().zip(row) {
-            *o = to_u8(curve(v.to_f64(), lim, cfg));
+            *o = if cfg.rounding == StretchRounding::OpenCv {
+                opencv_u8(v.to_f64(), lim)
+            } else {
+                let span = lim.high - lim.low;
+                let x = if span > 0.0 { (v.to_f64() - lim.low) / span } else { 0.0 };
+                round_to_u8(imadjust_curve(x, 0.0, 1.0, cfg.out_low, cfg.out_high, cfg.gamma), 255.0, cfg.rounding)
+            };
         }
     }
 }
@@ -277,11 +365,29 @@ mod tests {
 
     #[test]
     fn gamma_bends_the_curve() {
-        let cfg = StretchConfig { gamma: 2.0, ..Default::default() };
-        let lim = StretchLimits { low: 0.0, high: 1.0 };
-        assert!((curve(0.5, lim, &cfg) - 0.25).abs() < 1e-12);
-        let cfg = StretchConfig { gamma: 0.5, out_low: 0.2, out_high: 0.6, ..Default::default() };
-        assert!((curve(0.25, lim, &cfg) - (0.2 + 0.4 * 0.5)).abs() < 1e-12);
+        assert!((imadjust_curve(0.5, 0.0, 1.0, 0.0, 1.0, 2.0) - 0.25).abs() < 1e-12);
+        assert!((imadjust_curve(0.25, 0.0, 1.0, 0.2, 0.6, 0.5) - (0.2 + 0.4 * 0.5)).abs() < 1e-12);
+        // Clamped to the input range before gamma (MATLAB; Octave 7 gets this wrong).
+        assert_eq!(imadjust_curve(0.1, 0.2, 0.8, 0.0, 1.0, 2.0), 0.0);
+    }
+
+    #[test]
+    fn matlab_chain_equals_one_rounding() {
+        // 65535 = 255 x 257 with 257 odd: rounding to 16 bits and then dividing
+        // by 257 lands on the same byte as rounding once (halves map to halves).
+        let direct = StretchConfig { rounding: StretchRounding::Direct, ..Default::default() };
+        let matlab = StretchConfig::default();
+        for (lo, hi) in [(0.0, 65535.0), (6000.0, 6999.0), (5123.0, 8191.0), (100.0, 357.0)] {
+            let lim = StretchLimits { low: lo, high: hi };
+            for v in (lo as u32)..=(hi as u32) {
+                let v = f64::from(v);
+                assert_eq!(
+                    stretch_sample(v, lim, 65535.0, &direct),
+                    stretch_sample(v, lim, 65535.0, &matlab),
+                    "{v} in {lo}..{hi}"
+                );
+            }
+        }
     }
 
     #[test]
