@@ -38,7 +38,12 @@ impl Moments {
         let (uxx, uyy) = (self.uxx, self.uyy);
         let common = ((uxx - uyy).powi(2) + 4.0 * uxy * uxy).sqrt();
         let (num, den) = if uyy > uxx { (uyy - uxx + common, 2.0 * uxy) } else { (2.0 * uxy, uxx - uyy + common) };
-        if num == 0.0 && den == 0.0 { 0.0 } else { (num / den).atan().to_degrees() }
+        if num == 0.0 && den == 0.0 {
+            return 0.0;
+        }
+        let deg = (num / den).atan().to_degrees();
+        // regionprops' range is (-90, 90]: a vertical region is +90.
+        if deg <= -90.0 { 90.0 } else { deg }
     }
 
     /// Length of the major axis of the ellipse with the same second moments.

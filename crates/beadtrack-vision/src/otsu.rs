@@ -97,34 +97,34 @@ pub fn otsu_from_histogram(hist: &[u32; 256]) -> Otsu {
     Otsu { level: max_val as u8, separability, matlab_level }
 }
 
-/// MATLAB `graythresh`'s level with its own formula
-/// σ²_B = (μ_T ω − μ)² / (ω (1 − ω)) and its tie rule (mean of the maxima).
+/// MATLAB `graythresh`'s level: the maximiser of
+/// σ²_B = (μ_T ω − μ)² / (ω (1 − ω)), and the mean of all maximisers on a tie.
+///
+/// Written in counts, σ²_B ∝ D² / (W (N − W)) with D = M_T W − M N exact in
+/// integers, so the symmetric histograms whose ties MATLAB and Octave find are
+/// found here too (an f64 cumulative sum breaks some of them).
 fn matlab_graythresh_level(hist: &[u32; 256], total: u64) -> f64 {
-    let n = total as f64;
-    let mut omega = [0.0f64; 256];
-    let mut mu = [0.0f64; 256];
-    let (mut w, mut m) = (0.0, 0.0);
-    for i in 0..256 {
-        let p = f64::from(hist[i]) / n;
-        w += p;
-        m += p * (i + 1) as f64;
-        omega[i] = w;
-        mu[i] = m;
-    }
-    let mu_t = m;
-    let mut best = f64::NEG_INFINITY;
+    let n = i128::from(total);
+    let m_t: i128 = hist.iter().enumerate().map(|(i, &c)| i as i128 * i128::from(c)).sum();
+    let (mut w, mut m) = (0i128, 0i128);
+    let mut best = -1.0f64;
     let (mut count, mut sum) = (0usize, 0usize);
-    for i in 0..256 {
-        let d = omega[i] * (1.0 - omega[i]);
-        if d <= 0.0 {
+    for (i, &c) in hist.iter().enumerate() {
+        w += i128::from(c);
+        m += i as i128 * i128::from(c);
+        let q = w * (n - w);
+        if q <= 0 {
             continue;
         }
-        let s = (mu_t * omega[i] - mu[i]).powi(2) / d;
-        if s > best {
+        let d = (m_t * w - m * n) as f64;
+        let s = d * d / q as f64;
+        // Mathematically equal values agree to a few ulp here.
+        let tol = 1e-12 * best.max(0.0);
+        if s > best + tol {
             best = s;
             count = 1;
             sum = i;
-        } else if s == best {
+        } else if (s - best).abs() <= tol {
             count += 1;
             sum += i;
         }
