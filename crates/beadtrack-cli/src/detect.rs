@@ -106,10 +106,30 @@ fn stem(p: &Path) -> String {
     p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "frame".into())
 }
 
-fn write_stages(dir: &Path, stem: &str, det: &Detector) -> Result<()> {
+/// Output stems: the file stem, or `<stem>_<ext>` where two inputs share a stem
+/// (`a.png` and `a.tif`), so that no stage image overwrites another.
+fn output_stems(files: &[PathBuf]) -> Vec<String> {
+    let stems: Vec<String> = files.iter().map(|f| stem(f)).collect();
+    stems
+        .iter()
+        .zip(files)
+        .map(|(s, f)| {
+            if stems.iter().filter(|t| *t == s).count() > 1 {
+                let ext = f.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
+                format!("{s}_{ext}")
+            } else {
+                s.clone()
+            }
+        })
+        .collect()
+}
+
+/// Writes the stage images; returns each stage's path.
+fn write_stages(dir: &Path, stem: &str, det: &Detector) -> Result<Vec<(&'static str, PathBuf)>> {
     let s = det.stage_images();
+    let mut written = Vec::new();
     if let Some(crop) = &s.crop {
-        beadtrack_io::write_frame(&dir.join(format!("{stem}.crop")), crop)?;
+        written.push(("crop", beadtrack_io::write_frame(&dir.join(format!("{stem}.crop")), crop)?));
     }
     for (name, img) in [
         ("stretch", &s.stretch),
@@ -118,9 +138,11 @@ fn write_stages(dir: &Path, stem: &str, det: &Detector) -> Result<()> {
         ("morph", &s.morph),
         ("edges", &s.edges),
     ] {
-        beadtrack_io::write_png_u8(&dir.join(format!("{stem}.{name}.png")), img)?;
+        let path = dir.join(format!("{stem}.{name}.png"));
+        beadtrack_io::write_png_u8(&path, img)?;
+        written.push((name, path));
     }
-    Ok(())
+    Ok(written)
 }
 
 /// Runs `beadtrack detect`.
@@ -146,7 +168,8 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
     let mut out = std::io::BufWriter::new(stdout.lock());
     let mut failed = 0usize;
     let mut found = 0usize;
-    for file in &files {
+    let stems = output_stems(&files);
+    for (file, st) in files.iter().zip(&stems) {
         let outcome = beadtrack_io::read_frame(file).map_err(anyhow::Error::from).and_then(|frame| {
             let det = if want_images { detector.detect_with_stages(&frame) } else { detector.detect(&frame) }
                 .with_context(|| format!("{}", file.display()))?;
@@ -155,9 +178,12 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
         match outcome {
             Ok((frame, det)) => {
                 found += usize::from(det.found);
-                let st = stem(file);
+                let mut rec = record(file, &frame, &det);
                 if let Some(dir) = &args.stages {
-                    write_stages(dir, &st, &detector)?;
+                    let written = write_stages(dir, st, &detector)?;
+                    let map: serde_json::Map<String, Value> =
+                        written.into_iter().map(|(k, p)| (k.to_string(), json!(p.display().to_string()))).collect();
+                    rec["stages"] = Value::Object(map);
                 }
                 if let Some(dir) = &args.overlay {
                     let centre = beadtrack_core::Point2::new(
@@ -169,7 +195,7 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
                     overlay::save(&img, &dir.join(format!("{st}.overlay.png")))?;
                 }
                 match format {
-                    Format::Json => writeln!(out, "{}", record(file, &frame, &det))?,
+                    Format::Json => writeln!(out, "{rec}")?,
                     Format::Text => writeln!(out, "{}", text_line(file, &det))?,
                 }
             }
@@ -188,6 +214,6 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
         }
     }
     out.flush()?;
-    eprintln!("beadtrack: {} frames, bead found in {}, {} unreadable", files.len(), found, failed);
+    eprintln!("beadtrack: {} frames, bead found in {}, {} failed (see the error lines)", files.len(), found, failed);
     Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }
