@@ -92,9 +92,25 @@ pub trait IntSample: Pixel {
     const FULL_MAX: f64;
     /// The value as a bin index.
     fn index(self) -> usize;
+    /// Smallest and largest value of a row as indices (`(MAX, 0)` when empty).
+    fn row_min_max(row: &[Self]) -> (usize, usize);
+}
+
+/// Separate min and max reductions in the native type: these vectorise,
+/// where a fold over `usize` pairs compiled to a scalar cmov chain that took
+/// a third of the stretch stage (measured with perf on the bench frames).
+macro_rules! row_min_max {
+    ($t:ty) => {
+        fn row_min_max(row: &[$t]) -> (usize, usize) {
+            let min = row.iter().copied().fold(<$t>::MAX, <$t>::min);
+            let max = row.iter().copied().fold(0, <$t>::max);
+            if row.is_empty() { (usize::MAX, 0) } else { (min as usize, max as usize) }
+        }
+    };
 }
 impl IntSample for u8 {
     const FULL_MAX: f64 = 255.0;
+    row_min_max!(u8);
     #[inline]
     fn index(self) -> usize {
         self as usize
@@ -102,6 +118,7 @@ impl IntSample for u8 {
 }
 impl IntSample for u16 {
     const FULL_MAX: f64 = 65535.0;
+    row_min_max!(u16);
     #[inline]
     fn index(self) -> usize {
         self as usize
@@ -109,14 +126,10 @@ impl IntSample for u16 {
 }
 
 fn int_min_max<T: IntSample>(view: &FrameView<'_, T>) -> (usize, usize) {
-    // Written as a fold over rows of plain slices so that it vectorises.
     let mut min = usize::MAX;
     let mut max = 0usize;
     for row in view.rows() {
-        let (rmin, rmax) = row.iter().fold((T::FULL_MAX as usize, 0usize), |(a, b), &v| {
-            let i = v.index();
-            (a.min(i), b.max(i))
-        });
+        let (rmin, rmax) = T::row_min_max(row);
         min = min.min(rmin);
         max = max.max(rmax);
     }
