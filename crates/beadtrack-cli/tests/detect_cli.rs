@@ -1,5 +1,7 @@
 //! End-to-end tests of `beadtrack detect` and `beadtrack bench` through the binary.
 
+#![allow(clippy::unwrap_used, clippy::panic)] // tests: a failed read is a failed test
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

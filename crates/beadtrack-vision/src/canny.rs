@@ -256,8 +256,14 @@ pub fn hysteresis(s: &mut CannyScratch, params: CannyParams, dst: &mut Frame<u8>
             symmetric,
             map_row,
         );
+        // Strong pixels are few: skip chunks without one in a vectorised test.
         let base = (y + 1) * mw + 1;
-        s.stack.extend(map_row.iter().enumerate().filter(|&(_, &v)| v == 2).map(|(x, _)| (base + x) as u32));
+        for (c, chunk) in map_row.chunks(32).enumerate() {
+            if chunk.iter().fold(0u8, |a, &b| a | b) & 2 != 0 {
+                let at = base + 32 * c;
+                s.stack.extend(chunk.iter().enumerate().filter(|&(_, &v)| v == 2).map(|(x, _)| (at + x) as u32));
+            }
+        }
     }
     let offs =
         [-(mw as isize) - 1, -(mw as isize), -(mw as isize) + 1, -1, 1, mw as isize - 1, mw as isize, mw as isize + 1];

@@ -61,15 +61,43 @@ pub fn row_extremes(mask: &Frame<u8>, out: &mut Vec<Point2>) -> usize {
     let mut count = 0;
     for y in 0..mask.height() {
         let row = mask.row(y);
-        let Some(first) = row.iter().position(|&v| v != 0) else { continue };
-        let last = row.iter().rposition(|&v| v != 0).unwrap_or(first);
-        count += row[first..=last].iter().filter(|&&v| v != 0).count();
+        let Some(first) = first_set(row) else { continue };
+        let last = last_set(row).unwrap_or(first);
+        count += row[first..=last].iter().map(|&v| usize::from(v != 0)).sum::<usize>();
         out.push(Point2::new(first as f64, y as f64));
         if last != first {
             out.push(Point2::new(last as f64, y as f64));
         }
     }
     count
+}
+
+/// Chunk width of the byte scans: a chunk is skipped with one OR-reduction,
+/// which vectorises (a plain `position` is a byte-at-a-time loop).
+const SCAN: usize = 32;
+
+/// Index of the first non-zero byte.
+pub(crate) fn first_set(row: &[u8]) -> Option<usize> {
+    let mut base = 0;
+    for chunk in row.chunks(SCAN) {
+        if chunk.iter().fold(0u8, |a, &b| a | b) != 0 {
+            return chunk.iter().position(|&v| v != 0).map(|i| base + i);
+        }
+        base += chunk.len();
+    }
+    None
+}
+
+/// Index of the last non-zero byte.
+fn last_set(row: &[u8]) -> Option<usize> {
+    let mut end = row.len();
+    for chunk in row.rchunks(SCAN) {
+        end -= chunk.len();
+        if chunk.iter().fold(0u8, |a, &b| a | b) != 0 {
+            return chunk.iter().rposition(|&v| v != 0).map(|i| end + i);
+        }
+    }
+    None
 }
 
 /// Signed area of a polygon by the shoelace formula, in raw (y-down)

@@ -6,6 +6,8 @@
 //! tangent-only hysteresis) and neither MATLAB's nor ours, so `edge_canny` is
 //! not compared here; our Canny is tested against OpenCV.
 
+#![allow(clippy::unwrap_used, clippy::panic)] // tests: a failed read is a failed test
+
 mod common;
 
 use beadtrack_core::{Frame, PixelKind};

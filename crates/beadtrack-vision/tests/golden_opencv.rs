@@ -1,6 +1,8 @@
 //! Golden tests against OpenCV 5.1 (`scripts/golden/opencv_golden.py`; the
 //! rules each case pins down are in `scripts/golden/README.md`).
 
+#![allow(clippy::unwrap_used, clippy::panic)] // tests: a failed read is a failed test
+
 mod common;
 
 use beadtrack_core::{AnyFrame, Frame, Point2};
@@ -147,7 +149,7 @@ fn moments_equal_cv_moments_of_binary_images() {
         assert!((ours - theirs).abs() < 1e-9 || (ours - theirs).abs() > std::f64::consts::PI - 1e-9, "{case}");
         // The regionprops angle is the same axis, seen with y up, in degrees.
         let d = (mo.orientation_deg() + ours.to_degrees()).rem_euclid(180.0);
-        assert!(d < 1e-6 || d > 180.0 - 1e-6 || mo.uxx == mo.uyy, "{case}: {}", mo.orientation_deg());
+        assert!(!(1e-6..=180.0 - 1e-6).contains(&d) || mo.uxx == mo.uyy, "{case}: {}", mo.orientation_deg());
     }
 }
 

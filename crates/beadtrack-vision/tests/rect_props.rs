@@ -1,6 +1,8 @@
 //! Property tests of the hull and the minimum-area rectangle against
 //! independent references: `geo`'s MinimumRotatedRect and a brute force.
 
+#![allow(clippy::unwrap_used, clippy::panic)] // tests: a failed read is a failed test
+
 use beadtrack_core::Point2;
 use beadtrack_vision::{hull, rect};
 use geo::{Area, ConvexHull, MinimumRotatedRect, MultiPoint, Point};

@@ -1,5 +1,5 @@
 //! Shared helpers of the golden tests: manifests and PNGs under `tests/golden/`.
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used, clippy::panic)]
 
 use std::path::PathBuf;
 
