@@ -130,12 +130,16 @@ fn bad_files_give_error_lines_and_the_rest_is_processed() {
         .save(d.join("g_saturated.png"))
         .unwrap();
     std::fs::write(d.join("h_truncated.tif"), b"II*\0\x08\0\0\0\x10\0").unwrap();
+    let mut nan = vec![0.25f32; 64 * 48];
+    nan[5 * 64 + 7] = f32::NAN;
+    let nan = beadtrack_core::AnyFrame::F32(Frame::from_vec(64, 48, nan).unwrap());
+    beadtrack_io::write_tiff(&d.join("i_nan.tif"), &nan).unwrap();
     let out = beadtrack(&["detect", d.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
     let recs = lines(&out);
-    assert_eq!(recs.len(), 8);
+    assert_eq!(recs.len(), 9);
     let by = |name: &str| recs.iter().find(|r| r["file"].as_str().unwrap().ends_with(name)).unwrap();
-    for bad in ["a_empty.png", "b_text.png", "c_truncated.png", "h_truncated.tif"] {
+    for bad in ["a_empty.png", "b_text.png", "c_truncated.png", "h_truncated.tif", "i_nan.tif"] {
         let r = by(bad);
         assert_eq!(r["found"], false);
         let msg = r["error"].as_str().unwrap_or_else(|| panic!("{bad}: no error in {r}"));
@@ -147,6 +151,8 @@ fn bad_files_give_error_lines_and_the_rest_is_processed() {
         assert_eq!(r["found"], false, "{r}");
         assert!(r["error"].is_null(), "a constant frame is a result, not an error: {r}");
     }
+    let nan_msg = by("i_nan.tif")["error"].as_str().unwrap().to_lowercase();
+    assert!(nan_msg.contains("(7, 5)") || nan_msg.contains("x=7"), "the error says where: {nan_msg}");
     // A 1x1 frame is either "no bead" or an error naming the file; never a crash.
     let r = by("e_one_pixel.png");
     assert_eq!(r["found"], false);
