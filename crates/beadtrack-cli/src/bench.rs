@@ -72,6 +72,35 @@ pub struct BenchArgs {
     /// The reference script (default: $BEADTRACK_SHARED/bench or ../shared/bench).
     #[arg(long, value_name = "FILE")]
     opencv_script: Option<PathBuf>,
+    /// Built-in scenarios whose frame rendering is timed too (the simulator's
+    /// cost); empty to skip.
+    #[arg(long, value_delimiter = ',', default_value = "seq1a,seq2a,seq3,vga-640")]
+    render: Vec<String>,
+}
+
+/// Render time per frame of the simulator, per scenario at its start pose.
+fn time_render(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>> {
+    let mut out = Vec::new();
+    for name in names.iter().filter(|n| !n.is_empty()) {
+        let mut sim = beadtrack_sim::Simulator::new(beadtrack_sim::library::get(name)?);
+        let pose = sim.start_pose(0);
+        let mut times = Vec::with_capacity(n);
+        for k in 0..warmup + n {
+            let t = Instant::now();
+            let f = sim.render(pose, 0, k as u64);
+            let dt = t.elapsed().as_secs_f64() * 1e3;
+            std::hint::black_box(f);
+            if k >= warmup {
+                times.push(dt);
+            }
+        }
+        let c = &sim.scenario().camera;
+        out.push(json!({
+            "scenario": name, "width": c.width_px, "height": c.height_px,
+            "min_ms": times.iter().copied().fold(f64::INFINITY, f64::min), "median_ms": median(&mut times), "frames": n,
+        }));
+    }
+    Ok(out)
 }
 
 fn parse_size(s: &str) -> Result<(usize, usize)> {
@@ -270,6 +299,10 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
             results.extend(time_set(&cfg, mode, set, args.n, args.warmup)?);
         }
     }
+    if !args.json && !args.render.is_empty() {
+        eprintln!("timing the simulator's rendering ({} frames per scenario)...", args.n.min(200));
+    }
+    let render = time_render(&args.render, args.n.min(200), args.warmup.min(10))?;
     let python = find_python(&args);
     let script = find_script(&args);
     let opencv = match (args.opencv, &script) {
@@ -317,6 +350,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
         "results": results,
         "opencv": opencv,
         "ratios": ratios,
+        "render": render,
     });
     if args.json {
         println!("{report}");
@@ -358,5 +392,18 @@ fn print_table(report: &Value) {
             }
         }
         _ => println!("\n(OpenCV reference not run: needs python3 with opencv-python-headless and bench_opencv.py)"),
+    }
+    if let Some(rs) = report["render"].as_array().filter(|r| !r.is_empty()) {
+        println!("\nsimulator, ms per rendered frame (median / min):");
+        for r in rs {
+            println!(
+                "  {:<13} {}x{}  {:8.3} {:8.3}",
+                r["scenario"].as_str().unwrap_or("?"),
+                r["width"],
+                r["height"],
+                r["median_ms"].as_f64().unwrap_or(f64::NAN),
+                r["min_ms"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
     }
 }

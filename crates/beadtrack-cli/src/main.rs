@@ -3,6 +3,7 @@
 mod bench;
 mod detect;
 mod overlay;
+mod sim;
 
 use std::process::ExitCode;
 
@@ -26,7 +27,9 @@ const AFTER_HELP: &str = "Examples:
   beadtrack detect --stages out/ --overlay out/ frame.png
   beadtrack --show-default-config > my.toml         every parameter, commented
   beadtrack detect --config my.toml frames/
-  beadtrack bench --json                            per-stage timings";
+  beadtrack bench --json                            per-stage timings
+  beadtrack scenarios                               the simulated plates
+  beadtrack render --scenario seq2a -o frame.png    a simulated frame and its ground truth";
 
 #[derive(Debug, Parser)]
 #[command(name = "beadtrack", version, about = ABOUT, after_help = AFTER_HELP)]
@@ -45,6 +48,14 @@ enum Command {
     Detect(detect::DetectArgs),
     /// Time every stage on synthetic or given frames; optionally beside OpenCV.
     Bench(bench::BenchArgs),
+    /// List the built-in simulated plates (scenarios), or print one as TOML.
+    Scenarios {
+        /// Print this scenario's TOML (a starting point for your own plate).
+        #[arg(long, value_name = "NAME")]
+        show: Option<String>,
+    },
+    /// Render simulated IR frames of a scenario, with their ground truth.
+    Render(sim::RenderArgs),
 }
 
 /// Loads a detection config file, or the defaults.
@@ -67,6 +78,8 @@ fn main() -> ExitCode {
         match cli.command {
             Some(Command::Detect(a)) => detect::run(a),
             Some(Command::Bench(a)) => bench::run(a),
+            Some(Command::Scenarios { show }) => sim::list(show),
+            Some(Command::Render(a)) => sim::render(a),
             None => {
                 eprintln!("beadtrack: no command given; try `beadtrack --help`");
                 Ok(ExitCode::from(2))

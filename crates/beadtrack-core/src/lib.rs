@@ -8,6 +8,8 @@
 //!   `y` pointing down.
 //! - [`BeadDetection`]: what the vision pipeline reports for one frame
 //!   (thesis section 4.2).
+//! - [`Pose`], [`Move`], [`RobotLink`]: the camera on the robot, in mm and
+//!   degrees in the workobject frame.
 //!
 //! ```
 //! use beadtrack_core::{Frame, Roi};
@@ -19,7 +21,9 @@
 mod detection;
 mod frame;
 mod geometry;
+mod robot;
 
 pub use detection::{BeadDetection, DetectionMode, NoBeadReason};
 pub use frame::{AnyFrame, Frame, FrameError, FrameView, Pixel, PixelKind, Roi};
 pub use geometry::{OrientedRect, Point2};
+pub use robot::{Move, Pose, RobotError, RobotLink};
