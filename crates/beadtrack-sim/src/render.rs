@@ -101,6 +101,19 @@ struct Spot {
     c: Mm,
 }
 
+/// Per-bead constants of the cross-section profile.
+#[derive(Debug, Clone, Copy)]
+struct BeadConsts {
+    width0_mm: f64,
+    dwidth_per_mm: f64,
+    /// Half-width in pixels per mm of width.
+    half_per_mm: f64,
+    inv_soft: f64,
+    contrast: f64,
+    ripple: f64,
+    inv_period: f64,
+}
+
 /// Camera pose as a map between image pixels and plate millimetres.
 #[derive(Debug, Clone, Copy)]
 struct Projection {
@@ -147,6 +160,7 @@ pub struct Simulator {
     lamp: Vec<f32>,
     fixed_pattern: Vec<f32>,
     sin: SinTable,
+    bead_k: Vec<BeadConsts>,
     // Per-frame buffers.
     add: Vec<f32>,
     bead_d: Vec<f32>,
@@ -247,7 +261,23 @@ impl Simulator {
             (0..w * h).map(|_| (cam.fixed_pattern_counts * fp_rng.sample::<f64, _>(StandardNormal)) as f32).collect();
         let paths: Vec<BeadPath> = sc.beads.iter().map(|b| b.path.build()).collect();
         let pieces = paths.iter().map(chords).collect();
+        let m = cam.mm_per_px;
+        let bead_k = sc
+            .beads
+            .iter()
+            .zip(&paths)
+            .map(|(b, p)| BeadConsts {
+                width0_mm: b.width_mm,
+                dwidth_per_mm: (b.end_width_mm.unwrap_or(b.width_mm) - b.width_mm) / p.length_mm().max(1e-9),
+                half_per_mm: 0.5 / m,
+                inv_soft: 1.0 / (b.edge_softness_mm / m).max(0.7),
+                contrast: b.contrast,
+                ripple: b.ripple_contrast,
+                inv_period: if b.ripple_period_mm > 0.0 { 1.0 / b.ripple_period_mm } else { 0.0 },
+            })
+            .collect();
         Simulator {
+            bead_k,
             pieces,
             sin: SinTable::new(),
             paths,
@@ -331,9 +361,11 @@ impl Simulator {
             var_row.extend(
                 (0..=w.div_ceil(VAR_STEP)).map(|k| self.variation(proj.to_plate((k * VAR_STEP) as f64, v as f64))),
             );
+            let q0 = proj.to_plate(0.0, v as f64);
+            let dq = [proj.cos * m, proj.sin * m];
             for u in 0..w {
                 let i = v * w + u;
-                let q = proj.to_plate(u as f64, v as f64);
+                let q = [q0[0] + dq[0] * u as f64, q0[1] + dq[1] * u as f64];
                 let inside = q[0].min(p.width_mm - q[0]).min(q[1]).min(p.height_mm - q[1]);
                 let cover = (0.5 + inside / m).clamp(0.0, 1.0);
                 let (k, f) = (u / VAR_STEP, (u % VAR_STEP) as f64 / VAR_STEP as f64);
@@ -386,23 +418,20 @@ impl Simulator {
     /// Relative brightness added by bead `b` at distance `d_px` from its
     /// axis, `s_mm` along it.
     fn bead_value(&self, b: usize, d_px: f64, s_mm: f64) -> f64 {
-        let bead = &self.sc.beads[b];
-        let m = self.sc.camera.mm_per_px;
-        let len = self.paths[b].length_mm().max(1e-9);
-        let width = bead.width_mm + (bead.end_width_mm.unwrap_or(bead.width_mm) - bead.width_mm) * (s_mm / len);
-        let half = 0.5 * width / m;
-        let soft = (bead.edge_softness_mm / m).max(0.7);
-        let edge = smoothstep((half - d_px) / soft + 0.5);
+        let k = &self.bead_k[b];
+        let width = k.width0_mm + k.dwidth_per_mm * s_mm;
+        let half = k.half_per_mm * width;
+        let edge = smoothstep((half - d_px) * k.inv_soft + 0.5);
         if edge <= 0.0 {
             return 0.0;
         }
         let r = (d_px / half).min(1.0);
         let crown = (1.0 - r * r).max(0.0).sqrt();
-        let mut v = bead.contrast * edge * (0.55 + 0.45 * crown);
-        if bead.ripple_period_mm > 0.0 {
+        let mut v = k.contrast * edge * (0.55 + 0.45 * crown);
+        if k.inv_period > 0.0 {
             // Chevron ripples: the solidification front lags at the edges.
-            let phase = (s_mm + 0.35 * width * r * r) / bead.ripple_period_mm;
-            v += bead.ripple_contrast * edge * self.sin.cos_turns(phase);
+            let phase = (s_mm + 0.35 * width * r * r) * k.inv_period;
+            v += k.ripple * edge * self.sin.cos_turns(phase);
         }
         v
     }
@@ -433,6 +462,7 @@ impl Simulator {
         (self.bead_d, self.bead_s, self.bead_i) = (bd, bs, bidx);
     }
 
+    #[inline(never)]
     fn splat_beads_into(&self, pose: Pose, bead_d: &mut [f32], bead_s: &mut [f32], bead_i: &mut [u8]) {
         let proj = self.projection(pose);
         let m = self.sc.camera.mm_per_px;
@@ -472,6 +502,7 @@ impl Simulator {
         self.add = add;
     }
 
+    #[inline(never)]
     fn splat_scratches_into(&self, pose: Pose, add: &mut [f32]) {
         let proj = self.projection(pose);
         let m = self.sc.camera.mm_per_px;
@@ -613,6 +644,7 @@ fn lamp_factors(sc: &Scenario) -> Vec<f32> {
 
 /// Separable Gaussian blur with a replicated border. Written as whole-row
 /// multiply-adds so that both passes vectorise.
+#[inline(never)]
 fn gaussian_blur(img: &mut [f32], tmp: &mut [f32], w: usize, h: usize, sigma: f64) {
     let r = (3.0 * sigma).ceil() as usize;
     let mut k: Vec<f32> =
