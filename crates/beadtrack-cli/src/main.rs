@@ -4,6 +4,7 @@ mod bench;
 mod detect;
 mod overlay;
 mod sim;
+mod track;
 
 use std::process::ExitCode;
 
@@ -23,6 +24,8 @@ Hough lines and an axis-aligned rectangle (straight mode) or the convex hull
 and a minimum-area rectangle (general mode, the default).";
 
 const AFTER_HELP: &str = "Examples:
+  beadtrack track                                   track the default simulated plate, with a report
+  beadtrack eval                                    the thesis's results table, on every scenario
   beadtrack detect data/samples                     one JSON line per frame
   beadtrack detect --stages out/ --overlay out/ frame.png
   beadtrack --show-default-config > my.toml         every parameter, commented
@@ -44,6 +47,14 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Track a bead on a simulated plate in closed loop (the main job) and record the run.
+    Track(track::TrackArgs),
+    /// Evaluate the tracker on every built-in scenario, as in thesis chapter 5.
+    Eval(track::EvalArgs),
+    /// Recompute a recorded run from its frames and report any difference.
+    Replay(track::ReplayArgs),
+    /// Make a pixel <-> mm calibration (scale, axes, camera offset).
+    Calibrate(track::CalibrateArgs),
     /// Detect the bead in frames (PNG/TIFF, 8/16-bit or float) and print JSON Lines.
     Detect(detect::DetectArgs),
     /// Time every stage on synthetic or given frames; optionally beside OpenCV.
@@ -76,6 +87,10 @@ fn main() -> ExitCode {
         Ok(ExitCode::SUCCESS)
     } else {
         match cli.command {
+            Some(Command::Track(a)) => track::track(a),
+            Some(Command::Eval(a)) => track::eval(a),
+            Some(Command::Replay(a)) => track::replay(a),
+            Some(Command::Calibrate(a)) => track::calibrate(a),
             Some(Command::Detect(a)) => detect::run(a),
             Some(Command::Bench(a)) => bench::run(a),
             Some(Command::Scenarios { show }) => sim::list(show),

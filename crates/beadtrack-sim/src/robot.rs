@@ -100,6 +100,7 @@ mod tests {
     fn moves_land_after_the_lag_and_outside_moves_are_refused() {
         let mut sc = library::get("seq1a").unwrap();
         sc.robot.lag_frames = 2;
+        sc.robot.error_mm = 0.0;
         let start = Pose::new(50.0, 50.0, 0.0);
         let mut r = SimRobot::new(&sc, start, 1);
         assert_eq!(r.current_pose().unwrap(), start);

@@ -1,0 +1,659 @@
+//! `beadtrack track`, `eval`, `replay` and `calibrate`: the closed loop on the
+//! simulated plate, its evaluation as in thesis chapter 5, and run replay.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use beadtrack_core::{AnyFrame, Pose};
+use beadtrack_sim::{GroundTruth, SimRobot, Simulator};
+use beadtrack_track::run::{self, FrameSource, ReplayRobot, Step};
+use beadtrack_track::{Calibration, StopReason, ThesisTracker, TrackerConfig};
+use beadtrack_vision::{DetectConfig, Detector};
+use clap::{Args, ValueEnum};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+
+use crate::sim::load_scenario;
+
+/// The default job config (commented).
+pub const TRACK_TOML: &str = include_str!("../../../configs/track.toml");
+
+/// The default scenario of `beadtrack track`.
+pub const DEFAULT_SCENARIO: &str = "seq1a";
+
+/// The job config: detection, tracker and calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JobConfig {
+    /// The vision pipeline.
+    #[serde(default)]
+    pub detect: DetectConfig,
+    /// The tracker.
+    #[serde(default)]
+    pub tracker: TrackerConfig,
+    /// Pixel ↔ mm; the simulated camera's own when absent.
+    #[serde(default)]
+    pub calibration: Option<Calibration>,
+}
+
+impl JobConfig {
+    /// Loads a job config file, or the shipped defaults.
+    pub fn load(path: Option<&Path>) -> Result<JobConfig> {
+        let (text, origin) = match path {
+            Some(p) => (
+                std::fs::read_to_string(p).with_context(|| format!("cannot read config {}", p.display()))?,
+                p.display().to_string(),
+            ),
+            None => (TRACK_TOML.to_string(), "configs/track.toml".to_string()),
+        };
+        let cfg: JobConfig = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
+        cfg.detect.validate().with_context(|| format!("in config {origin}"))?;
+        cfg.tracker.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
+        if let Some(c) = &cfg.calibration {
+            c.validate().with_context(|| format!("in config {origin}: [calibration]"))?;
+        }
+        Ok(cfg)
+    }
+}
+
+/// Which tracker.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrackerArg {
+    /// The thesis's push tracker (sections 4.2.3, 4.2.4), faithfully.
+    Thesis,
+}
+
+/// The simulator as a frame source.
+struct SimSource<'a> {
+    sim: &'a mut Simulator,
+    seed: u64,
+}
+
+impl FrameSource for SimSource<'_> {
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String> {
+        Ok(AnyFrame::U16(self.sim.render(pose, self.seed, index)))
+    }
+}
+
+/// Recorded frames as a frame source.
+struct DirSource {
+    dir: PathBuf,
+}
+
+impl FrameSource for DirSource {
+    fn capture(&mut self, _pose: Pose, index: u64) -> Result<AnyFrame, String> {
+        beadtrack_io::read_frame(&self.dir.join(frame_name(index))).map_err(|e| e.to_string())
+    }
+}
+
+fn frame_name(index: u64) -> String {
+    format!("frame_{index:05}.png")
+}
+
+/// Offsets and outcome of one run, as in thesis chapter 5.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Tracker name.
+    pub tracker: TrackerArg,
+    /// Seed.
+    pub seed: u64,
+    /// Images taken.
+    pub images: u64,
+    /// Mean offset (mm), the first image excluded as in the thesis.
+    pub mean_offset_mm: f64,
+    /// Largest offset (mm), first image excluded.
+    pub max_offset_mm: f64,
+    /// Fraction of images with an offset below 1 mm.
+    pub frac_below_1mm: f64,
+    /// Below 2 mm.
+    pub frac_below_2mm: f64,
+    /// Below 5 mm.
+    pub frac_below_5mm: f64,
+    /// Why the run stopped.
+    pub stop_reason: String,
+    /// The stop reason in full.
+    pub stop: StopReason,
+    /// Distance from the final image centre to the end of the bead it was on (mm).
+    pub end_error_mm: f64,
+    /// Length the camera travelled (mm).
+    pub travelled_mm: f64,
+    /// Offset per image (mm), the first included.
+    pub offsets_mm: Vec<f64>,
+    /// The run directory, when one was written.
+    pub run_dir: Option<String>,
+}
+
+fn summarise(
+    scenario: &str,
+    seed: u64,
+    sim: &Simulator,
+    steps: &[(Step, GroundTruth)],
+    outcome: &run::Outcome,
+) -> Summary {
+    let offsets: Vec<f64> = steps.iter().map(|(_, t)| t.offset_mm).collect();
+    let rest = if offsets.len() > 1 { &offsets[1..] } else { &offsets[..] };
+    let n = rest.len().max(1) as f64;
+    let frac = |lim: f64| rest.iter().filter(|&&o| o < lim).count() as f64 / n;
+    let end_error_mm = steps
+        .last()
+        .map(|(s, t)| {
+            let path = &sim.paths()[t.bead];
+            let end = path.point_at(path.length_mm());
+            (s.pose.x_mm - end[0]).hypot(s.pose.y_mm - end[1])
+        })
+        .unwrap_or(f64::NAN);
+    Summary {
+        scenario: scenario.into(),
+        tracker: TrackerArg::Thesis,
+        seed,
+        images: outcome.frames,
+        mean_offset_mm: if rest.is_empty() { f64::NAN } else { rest.iter().sum::<f64>() / n },
+        max_offset_mm: rest.iter().copied().fold(f64::NAN, f64::max),
+        frac_below_1mm: frac(1.0),
+        frac_below_2mm: frac(2.0),
+        frac_below_5mm: frac(5.0),
+        stop_reason: outcome.stop.name().into(),
+        stop: outcome.stop.clone(),
+        end_error_mm,
+        travelled_mm: steps.last().map(|(s, _)| s.decision.travelled_mm).unwrap_or(0.0),
+        offsets_mm: offsets,
+        run_dir: None,
+    }
+}
+
+/// Everything one run needs.
+struct Job {
+    sim: Simulator,
+    detector: Detector,
+    tracker: ThesisTracker,
+    robot: SimRobot,
+    seed: u64,
+    calibration: Calibration,
+}
+
+fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64) -> Result<Job> {
+    let calibration = cfg.calibration.clone().unwrap_or_else(|| Calibration::with_scale(sc.camera.mm_per_px));
+    calibration.validate()?;
+    let sim = Simulator::new(sc);
+    let start = sim.start_pose(seed);
+    let robot = SimRobot::new(sim.scenario(), start, seed);
+    let detector = Detector::new(cfg.detect.clone()).context("invalid detection config")?;
+    let tracker = ThesisTracker::new(cfg.tracker.clone(), calibration.clone());
+    Ok(Job { sim, detector, tracker, robot, seed, calibration })
+}
+
+/// Runs one job; `record` also sees the ground truth.
+fn run_job(
+    job: &mut Job,
+    cancel: &AtomicBool,
+    mut record: impl FnMut(&Step, &AnyFrame, &GroundTruth) -> Result<(), String>,
+) -> (Vec<(Step, GroundTruth)>, run::Outcome) {
+    let mut steps = Vec::new();
+    let Job { sim, detector, tracker, robot, seed, .. } = job;
+    // The simulator renders through a mutable borrow; truth needs a shared one,
+    // so truths are computed from a clone of the (immutable) scenario geometry.
+    let truth_sim = sim.clone();
+    let mut source = SimSource { sim, seed: *seed };
+    let outcome = run::run_loop(&mut source, detector, tracker, robot, cancel, |step, frame| {
+        let truth = truth_sim.truth(step.pose);
+        record(step, frame, &truth)?;
+        steps.push((step.clone(), truth));
+        Ok(())
+    });
+    (steps, outcome)
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  beadtrack track                                    the default plate (seq1a), seed 0
+  beadtrack track --scenario seq2a --seed 3 --json
+  beadtrack track --scenario-file my-plate.toml --config my-track.toml --out runs/plate7
+
+A run directory holds frames/frame_NNNNN.png (16-bit), log.jsonl (one line per
+frame: pose, detection, decision, command, ground truth), config.toml,
+scenario.toml and summary.json. Ctrl-C stops cleanly after the current frame.
+`beadtrack replay DIR` recomputes a run from its frames.")]
+pub struct TrackArgs {
+    /// A built-in scenario (see `beadtrack scenarios`); default seq1a.
+    #[arg(long, value_name = "NAME")]
+    scenario: Option<String>,
+    /// A scenario file.
+    #[arg(long, value_name = "FILE", conflicts_with = "scenario")]
+    scenario_file: Option<PathBuf>,
+    /// Seed of noise, start jitter and robot error.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Tracker.
+    #[arg(long, value_enum, default_value = "thesis")]
+    tracker: TrackerArg,
+    /// Job config (TOML: [detect], [tracker], [calibration]); default configs/track.toml.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Run directory (default: target/runs/<scenario>-seed<N>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
+    let mut dir = base.clone();
+    let mut k = 2;
+    while dir.exists() {
+        dir = PathBuf::from(format!("{}-{k}", base.display()));
+        k += 1;
+    }
+    std::fs::create_dir_all(dir.join("frames")).with_context(|| format!("cannot create {}", dir.display()))?;
+    Ok(dir)
+}
+
+/// Runs `beadtrack track`.
+pub fn track(a: TrackArgs) -> Result<ExitCode> {
+    let name = a.scenario.clone().unwrap_or_else(|| DEFAULT_SCENARIO.into());
+    let sc = if a.scenario_file.is_some() {
+        load_scenario(None, a.scenario_file.as_deref())?
+    } else {
+        load_scenario(Some(&name), None)?
+    };
+    let scenario_toml = toml::to_string(&sc).unwrap_or_default();
+    let cfg = JobConfig::load(a.config.as_deref())?;
+    let scenario = sc.name.clone();
+    let mut job = build_job(sc, &cfg, a.seed)?;
+    let dir =
+        fresh_dir(a.out.clone().unwrap_or_else(|| PathBuf::from(format!("target/runs/{scenario}-seed{}", a.seed))))?;
+    let used = JobConfig { calibration: Some(job.calibration.clone()), ..cfg };
+    std::fs::write(dir.join("config.toml"), toml::to_string(&used).unwrap_or_default())?;
+    std::fs::write(dir.join("scenario.toml"), scenario_toml)?;
+    std::fs::write(
+        dir.join("run.json"),
+        json!({ "scenario": scenario, "seed": a.seed, "tracker": a.tracker, "version": env!("CARGO_PKG_VERSION") })
+            .to_string(),
+    )?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let c = cancel.clone();
+        // A second Ctrl-C while stopping is ignored; the run ends after the current frame.
+        let _ = ctrlc::set_handler(move || c.store(true, Ordering::Relaxed));
+    }
+    let bar = indicatif::ProgressBar::new(job.tracker.config().max_images as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {pos} frames  {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
+    );
+    if a.json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let mut log = std::io::BufWriter::new(std::fs::File::create(dir.join("log.jsonl"))?);
+    let frames_dir = dir.join("frames");
+    let (steps, outcome) = run_job(&mut job, &cancel, |step, frame, truth| {
+        let path = frames_dir.join(frame_name(step.index));
+        match frame {
+            AnyFrame::U16(f) => beadtrack_io::write_png_u16(&path, f).map_err(|e| e.to_string())?,
+            _ => return Err("the simulator gives 16-bit frames".into()),
+        }
+        let line = json!({ "step": step, "truth": truth });
+        writeln!(log, "{line}").and_then(|_| log.flush()).map_err(|e| e.to_string())?;
+        bar.set_position(step.index + 1);
+        bar.set_message(format!("offset {:.2} mm  {}", truth.offset_mm, step.decision.action));
+        Ok(())
+    });
+    bar.finish_and_clear();
+    let mut summary = summarise(&scenario, a.seed, &job.sim, &steps, &outcome);
+    summary.run_dir = Some(dir.display().to_string());
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    if a.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!(
+            "{} (seed {}): {} images, offset mean {:.2} mm, max {:.2} mm; {:.0} % < 1 mm, {:.0} % < 2 mm, {:.0} % < 5 mm",
+            summary.scenario,
+            summary.seed,
+            summary.images,
+            summary.mean_offset_mm,
+            summary.max_offset_mm,
+            100.0 * summary.frac_below_1mm,
+            100.0 * summary.frac_below_2mm,
+            100.0 * summary.frac_below_5mm
+        );
+        println!(
+            "stopped: {}; {:.1} mm from the bead's end; travelled {:.1} mm",
+            outcome.stop, summary.end_error_mm, summary.travelled_mm
+        );
+        println!("run directory: {}", dir.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  beadtrack replay target/runs/seq1a-seed0
+
+Recomputes every detection and decision from the stored frames and poses, with
+the stored config, and reports each difference. Exit status 0 when the replay
+matches the recording exactly, 1 otherwise.")]
+pub struct ReplayArgs {
+    /// A run directory written by `beadtrack track`.
+    #[arg(value_name = "RUN_DIR")]
+    dir: PathBuf,
+}
+
+/// Runs `beadtrack replay`.
+pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
+    let cfg = JobConfig::load(Some(&a.dir.join("config.toml")))?;
+    let text = std::fs::read_to_string(a.dir.join("log.jsonl"))
+        .with_context(|| format!("{} is not a run directory (no log.jsonl)", a.dir.display()))?;
+    let mut recorded: Vec<Step> = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let v: Value = serde_json::from_str(line).with_context(|| format!("log.jsonl line {}", i + 1))?;
+        recorded.push(serde_json::from_value(v["step"].clone()).with_context(|| format!("log.jsonl line {}", i + 1))?);
+    }
+    if recorded.is_empty() {
+        bail!("{}: the log is empty", a.dir.display());
+    }
+    let calibration = cfg.calibration.clone().context("config.toml has no [calibration]")?;
+    let mut detector = Detector::new(cfg.detect.clone())?;
+    let mut tracker = ThesisTracker::new(cfg.tracker.clone(), calibration);
+    let mut robot = ReplayRobot::new(recorded.iter().map(|s| s.pose).collect());
+    let mut source = DirSource { dir: a.dir.join("frames") };
+    let cancel = AtomicBool::new(false);
+    let mut differences = 0usize;
+    let mut replayed = 0usize;
+    let outcome = run::run_loop(&mut source, &mut detector, &mut tracker, &mut robot, &cancel, |step, _| {
+        let i = step.index as usize;
+        replayed += 1;
+        match recorded.get(i) {
+            Some(r) if r == step => {}
+            Some(r) => {
+                differences += 1;
+                let what = if r.detection != step.detection { "detection" } else { "decision" };
+                eprintln!("frame {i}: the {what} differs from the recording");
+            }
+            None => {
+                differences += 1;
+                eprintln!("frame {i}: not in the recording");
+            }
+        }
+        Ok(())
+    });
+    if replayed != recorded.len() {
+        differences += 1;
+        eprintln!("the replay took {replayed} frames, the recording has {} ({})", recorded.len(), outcome.stop);
+    }
+    if differences == 0 {
+        println!("replay of {}: {replayed} frames, identical to the recording", a.dir.display());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        println!("replay of {}: {differences} differences in {replayed} frames", a.dir.display());
+        Ok(ExitCode::from(1))
+    }
+}
+
+/// The thesis's mean offsets (section 5.2), where it has a matching plate.
+fn thesis_mean_mm(scenario: &str) -> Option<f64> {
+    Some(match scenario {
+        "seq1a" => 0.46,
+        "seq1b" => 0.53,
+        "seq1c" => 0.36,
+        "seq2a" => 3.43,
+        "seq2b" => 3.26,
+        "seq2c" => 2.71,
+        "seq3" => 1.73,
+        "seq4" => 2.99,
+        _ => return None,
+    })
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  beadtrack eval                              every built-in scenario, 5 seeds
+  beadtrack eval --seeds 10 --scenarios seq1a,seq2a --out target/eval
+
+Prints one row per scenario with the thesis's mean offset beside ours, and
+writes eval.json, eval.csv and an offset-per-image plot per scenario
+(<scenario>.svg, the Appendix A graphs) to --out. The first image of each run
+is excluded, as in the thesis. Runs in parallel on all cores.")]
+pub struct EvalArgs {
+    /// Seeds per scenario (0..N).
+    #[arg(long, default_value_t = 5)]
+    seeds: u64,
+    /// Scenarios (default: every built-in one).
+    #[arg(long, value_delimiter = ',')]
+    scenarios: Vec<String>,
+    /// Job config; default configs/track.toml.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, value_name = "DIR", default_value = "target/eval")]
+    out: PathBuf,
+    /// Print the table as JSON instead.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `beadtrack eval`.
+pub fn eval(a: EvalArgs) -> Result<ExitCode> {
+    use rayon::prelude::*;
+    let cfg = JobConfig::load(a.config.as_deref())?;
+    let names: Vec<String> = if a.scenarios.is_empty() {
+        beadtrack_sim::library::BUILT_IN.iter().map(|(n, _)| n.to_string()).collect()
+    } else {
+        a.scenarios.clone()
+    };
+    let scenarios: Vec<beadtrack_sim::Scenario> =
+        names.iter().map(|n| beadtrack_sim::library::get(n)).collect::<Result<_, _>>()?;
+    if a.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let jobs: Vec<(usize, u64)> = (0..scenarios.len()).flat_map(|i| (0..a.seeds).map(move |s| (i, s))).collect();
+    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+    if a.json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let cancel = AtomicBool::new(false);
+    let results: Vec<Result<Summary>> = jobs
+        .par_iter()
+        .map(|&(i, seed)| {
+            let mut job = build_job(scenarios[i].clone(), &cfg, seed)?;
+            let (steps, outcome) = run_job(&mut job, &cancel, |_, _, _| Ok(()));
+            bar.inc(1);
+            Ok(summarise(&scenarios[i].name, seed, &job.sim, &steps, &outcome))
+        })
+        .collect();
+    bar.finish_and_clear();
+    let runs: Vec<Summary> = results.into_iter().collect::<Result<_>>()?;
+    let mut rows = Vec::new();
+    for sc in &scenarios {
+        let rs: Vec<&Summary> = runs.iter().filter(|r| r.scenario == sc.name).collect();
+        let n = rs.len() as f64;
+        let mean = |f: fn(&Summary) -> f64| rs.iter().map(|r| f(r)).filter(|v| v.is_finite()).sum::<f64>() / n;
+        let mut stops: Vec<&str> = rs.iter().map(|r| r.stop_reason.as_str()).collect();
+        stops.sort();
+        stops.dedup();
+        let stop_counts: Vec<String> =
+            stops.iter().map(|s| format!("{s} {}", rs.iter().filter(|r| r.stop_reason == *s).count())).collect();
+        rows.push(json!({
+            "scenario": sc.name,
+            "runs": rs.len(),
+            "images": mean(|r| r.images as f64),
+            "mean_offset_mm": mean(|r| r.mean_offset_mm),
+            "max_offset_mm": rs.iter().map(|r| r.max_offset_mm).fold(f64::NAN, f64::max),
+            "frac_below_1mm": mean(|r| r.frac_below_1mm),
+            "frac_below_2mm": mean(|r| r.frac_below_2mm),
+            "frac_below_5mm": mean(|r| r.frac_below_5mm),
+            "end_error_mm": mean(|r| r.end_error_mm),
+            "stops": stop_counts.join(", "),
+            "thesis_mean_offset_mm": thesis_mean_mm(&sc.name),
+        }));
+        plot_offsets(&a.out.join(format!("{}.svg", sc.name)), &sc.name, &rs)?;
+    }
+    let report = json!({ "tracker": "thesis", "seeds": a.seeds, "rows": rows, "runs": runs });
+    std::fs::write(a.out.join("eval.json"), serde_json::to_string_pretty(&report)?)?;
+    let mut csv = String::from(
+        "scenario,runs,images,mean_offset_mm,max_offset_mm,frac_below_1mm,frac_below_2mm,frac_below_5mm,end_error_mm,thesis_mean_offset_mm,stops\n",
+    );
+    for r in &rows {
+        let f = |k: &str| r[k].as_f64().map(|v| format!("{v:.4}")).unwrap_or_default();
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
+            r["scenario"].as_str().unwrap_or(""),
+            r["runs"],
+            f("images"),
+            f("mean_offset_mm"),
+            f("max_offset_mm"),
+            f("frac_below_1mm"),
+            f("frac_below_2mm"),
+            f("frac_below_5mm"),
+            f("end_error_mm"),
+            f("thesis_mean_offset_mm"),
+            r["stops"].as_str().unwrap_or("")
+        ));
+    }
+    std::fs::write(a.out.join("eval.csv"), csv)?;
+    if a.json {
+        println!("{}", json!({ "tracker": "thesis", "seeds": a.seeds, "rows": rows }));
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!("thesis tracker, {} seeds per scenario; offsets in mm, first image excluded\n", a.seeds);
+    println!(
+        "{:<13} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>7}  stops",
+        "scenario", "images", "mean", "max", "<1mm", "<2mm", "<5mm", "end mm", "thesis"
+    );
+    for r in &rows {
+        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        println!(
+            "{:<13} {:>6.1} {:>6.2} {:>6.2} {:>5.0}% {:>5.0}% {:>5.0}% {:>7.1} {:>7}  {}",
+            r["scenario"].as_str().unwrap_or(""),
+            f("images"),
+            f("mean_offset_mm"),
+            f("max_offset_mm"),
+            100.0 * f("frac_below_1mm"),
+            100.0 * f("frac_below_2mm"),
+            100.0 * f("frac_below_5mm"),
+            f("end_error_mm"),
+            r["thesis_mean_offset_mm"].as_f64().map(|v| format!("{v:.2}")).unwrap_or_else(|| "-".into()),
+            r["stops"].as_str().unwrap_or("")
+        );
+    }
+    println!("\nwrote {}/eval.json, eval.csv and one <scenario>.svg plot per scenario", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The offset per image of every run of a scenario (Appendix A's graphs).
+fn plot_offsets(path: &Path, name: &str, runs: &[&Summary]) -> Result<()> {
+    use plotters::prelude::*;
+    let max_n = runs.iter().map(|r| r.offsets_mm.len()).max().unwrap_or(1).max(2);
+    let max_y = runs.iter().flat_map(|r| r.offsets_mm.iter().copied()).filter(|v| v.is_finite()).fold(1.0, f64::max);
+    let root = SVGBackend::new(path, (720, 360)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(format!("{name}: offset per image (thesis tracker)"), ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0usize..max_n, 0.0..max_y * 1.05)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc("image").y_desc("offset (mm)").draw().map_err(|e| anyhow::anyhow!("{e}"))?;
+    for (k, r) in runs.iter().enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        chart
+            .draw_series(LineSeries::new(r.offsets_mm.iter().enumerate().map(|(i, &v)| (i, v)), color.stroke_width(2)))
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .label(format!("seed {}", r.seed))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], color));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:
+  beadtrack calibrate --mm-per-px 0.1 -o calib.toml
+  beadtrack calibrate --lines 412:40,205:20 -o calib.toml        paper lines: length_px:length_mm
+  beadtrack calibrate --points pts.csv -o calib.toml             u,v,x_mm,y_mm per line
+
+Writes a [calibration] section for a job config (--config), or a file of its own.")]
+pub struct CalibrateArgs {
+    /// A known scale.
+    #[arg(long, value_name = "MM")]
+    mm_per_px: Option<f64>,
+    /// Lines of known length: LENGTH_PX:LENGTH_MM, comma-separated.
+    #[arg(long, value_delimiter = ',', value_name = "PX:MM")]
+    lines: Vec<String>,
+    /// Point correspondences, CSV lines u_px,v_px,x_mm,y_mm (a header line is skipped).
+    #[arg(long, value_name = "FILE")]
+    points: Option<PathBuf>,
+    /// Camera centre offset from the TCP, X,Y in mm.
+    #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
+    camera_offset: Option<String>,
+    /// Output file (default: stdout).
+    #[arg(short = 'o', long, value_name = "FILE")]
+    output: Option<PathBuf>,
+}
+
+/// Runs `beadtrack calibrate`.
+pub fn calibrate(a: CalibrateArgs) -> Result<ExitCode> {
+    let nums = |s: &str, sep: char, n: usize| -> Result<Vec<f64>> {
+        let v: Vec<f64> = s
+            .split(sep)
+            .map(|p| p.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{s:?} is not {n} numbers separated by {sep:?}"))?;
+        if v.len() != n {
+            bail!("{s:?} is not {n} numbers separated by {sep:?}");
+        }
+        Ok(v)
+    };
+    let mut cal = match (a.mm_per_px, a.lines.is_empty(), &a.points) {
+        (Some(s), true, None) => Calibration::with_scale(s),
+        (None, false, None) => {
+            let lines: Vec<(f64, f64)> =
+                a.lines.iter().map(|l| nums(l, ':', 2).map(|v| (v[0], v[1]))).collect::<Result<_>>()?;
+            Calibration::with_scale(Calibration::scale_from_lines(&lines)?)
+        }
+        (None, true, Some(f)) => {
+            let text = std::fs::read_to_string(f).with_context(|| format!("cannot read {}", f.display()))?;
+            let (mut img, mut wob) = (Vec::new(), Vec::new());
+            for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+                match nums(line, ',', 4) {
+                    Ok(v) => {
+                        img.push([v[0], v[1]]);
+                        wob.push([v[2], v[3]]);
+                    }
+                    Err(_) if i == 0 => {}
+                    Err(e) => return Err(e.context(format!("{} line {}", f.display(), i + 1))),
+                }
+            }
+            Calibration::from_points(&img, &wob)?
+        }
+        _ => bail!("give exactly one of --mm-per-px, --lines or --points"),
+    };
+    if let Some(o) = &a.camera_offset {
+        let v = nums(o, ',', 2)?;
+        cal.camera_offset_mm = [v[0], v[1]];
+    }
+    cal.validate()?;
+    let text = format!("[calibration]\n{}", cal.to_toml());
+    match &a.output {
+        Some(p) => {
+            std::fs::write(p, &text).with_context(|| format!("cannot write {}", p.display()))?;
+            eprintln!("wrote {} (mm_per_px = {:.6})", p.display(), cal.mm_per_px);
+        }
+        None => print!("{text}"),
+    }
+    Ok(ExitCode::SUCCESS)
+}

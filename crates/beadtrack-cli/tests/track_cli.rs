@@ -1,0 +1,190 @@
+//! End-to-end tests of `beadtrack track`, `replay`, `eval` and `calibrate`.
+#![allow(clippy::unwrap_used, clippy::panic)] // tests
+
+use std::path::PathBuf;
+use std::process::{Command, Output, Stdio};
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn beadtrack(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_beadtrack")).args(args).current_dir(repo()).output().unwrap()
+}
+
+fn ok_json(out: &Output) -> Value {
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn track_records_a_complete_run_that_replays_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let s = ok_json(&beadtrack(&["track", "--json", "--out", dir.to_str().unwrap()]));
+    for key in [
+        "scenario",
+        "tracker",
+        "seed",
+        "images",
+        "mean_offset_mm",
+        "max_offset_mm",
+        "frac_below_1mm",
+        "frac_below_2mm",
+        "frac_below_5mm",
+        "stop_reason",
+        "end_error_mm",
+        "run_dir",
+    ] {
+        assert!(!s[key].is_null(), "{key} missing: {s}");
+    }
+    assert_eq!(s["scenario"], "seq1a");
+    assert_eq!(s["tracker"], "thesis");
+    let images = s["images"].as_u64().unwrap();
+    assert!(images >= 5, "{s}");
+    assert!(s["mean_offset_mm"].as_f64().unwrap() < 2.0, "the default straight plate tracks: {s}");
+    assert_eq!(s["stop_reason"], "small_increment");
+    assert!(s["end_error_mm"].as_f64().unwrap() < 5.0, "it stops at the bead's end: {s}");
+    let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
+    assert_eq!(log.lines().count() as u64, images);
+    for (i, line) in log.lines().enumerate() {
+        let v: Value = serde_json::from_str(line).unwrap();
+        assert_eq!(v["step"]["index"], i as u64);
+        assert!(v["truth"]["offset_mm"].is_number() && v["step"]["decision"]["action"].is_string());
+        assert!(dir.join("frames").join(format!("frame_{i:05}.png")).exists());
+    }
+    for f in ["config.toml", "scenario.toml", "summary.json"] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    let out = beadtrack(&["replay", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("identical"));
+    // A changed frame is reported.
+    let f0 = dir.join("frames/frame_00001.png");
+    let blank = image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(320, 256, image::Luma([5000]));
+    blank.save(&f0).unwrap();
+    let out = beadtrack(&["replay", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("frame 1"));
+}
+
+#[test]
+fn a_plate_edge_drags_the_thesis_tracker_off_and_the_robot_stops_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("t.toml");
+    std::fs::write(&cfg, "[tracker]\nmax_images = 60\n").unwrap();
+    let dir = tmp.path().join("run");
+    let s = ok_json(&beadtrack(&[
+        "track",
+        "--scenario",
+        "edge-end",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--json",
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
+    // The thesis's fate near a plate edge: it does not stop at the bead's end.
+    assert!(s["end_error_mm"].as_f64().unwrap() > 10.0, "{s}");
+    assert!(["max_images", "robot_refused"].contains(&s["stop_reason"].as_str().unwrap()), "{s}");
+}
+
+#[test]
+fn bad_calibration_is_an_error_at_start_up() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("t.toml");
+    for bad in ["[calibration]\nmm_per_px = 0.0\n", "[calibration]\nmm_per_px = 0.1\naxes = [[1.0, 0.0], [2.0, 0.0]]\n"]
+    {
+        std::fs::write(&cfg, bad).unwrap();
+        let dir = tmp.path().join("never");
+        let out = beadtrack(&["track", "--config", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("calibration"),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(!dir.exists(), "no run directory for a run that cannot start");
+    }
+}
+
+#[test]
+fn ctrl_c_ends_the_run_cleanly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let cfg = tmp.path().join("t.toml");
+    std::fs::write(&cfg, "[tracker]\nmax_images = 100000\n").unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_beadtrack"))
+        .args([
+            "track",
+            "--scenario",
+            "edge-end",
+            "--json",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .current_dir(repo())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until frames are being written, then interrupt.
+    for _ in 0..200 {
+        if dir.join("frames/frame_00020.png").exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(25));
+    }
+    Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    let out = child.wait_with_output().unwrap();
+    let s: Value =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    assert!(["cancelled", "robot_refused"].contains(&s["stop_reason"].as_str().unwrap()), "{s}");
+    let lines = std::fs::read_to_string(dir.join("log.jsonl")).unwrap().lines().count() as u64;
+    assert_eq!(lines, s["images"].as_u64().unwrap(), "the log is complete up to the last frame");
+    assert!(dir.join("summary.json").exists());
+}
+
+#[test]
+fn eval_prints_the_table_and_writes_json_csv_and_plots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out_dir = tmp.path().join("eval");
+    let out = beadtrack(&["eval", "--seeds", "2", "--scenarios", "seq1a,seq2a", "--out", out_dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let row = text.lines().find(|l| l.starts_with("seq1a")).unwrap();
+    assert!(row.contains("0.46"), "the thesis's figure is beside ours: {row}");
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(v["rows"].as_array().unwrap().len(), 2);
+    assert_eq!(v["runs"].as_array().unwrap().len(), 4);
+    let csv = std::fs::read_to_string(out_dir.join("eval.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3);
+    let svg = std::fs::read_to_string(out_dir.join("seq2a.svg")).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("offset"));
+}
+
+#[test]
+fn calibrate_writes_a_usable_calibration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = tmp.path().join("c.toml");
+    let out = beadtrack(&["calibrate", "--lines", "400:40,205:20.5", "-o", f.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&f).unwrap();
+    assert!(text.contains("[calibration]") && text.contains("mm_per_px = 0.1"), "{text}");
+    let pts = tmp.path().join("p.csv");
+    std::fs::write(&pts, "u,v,x,y\n0,0,10,10\n100,0,20,10\n0,100,10,20\n").unwrap();
+    let out = beadtrack(&["calibrate", "--points", pts.to_str().unwrap()]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let v: toml::Value = toml::from_str(&text).unwrap();
+    let scale = v["calibration"]["mm_per_px"].as_float().unwrap();
+    assert!((scale - 0.1).abs() < 1e-12, "{text}");
+    // A config with it tracks.
+    let dir = tmp.path().join("run");
+    ok_json(&beadtrack(&["track", "--config", f.to_str().unwrap(), "--json", "--out", dir.to_str().unwrap()]));
+    let out = beadtrack(&["calibrate", "--lines", "0:1"]);
+    assert_eq!(out.status.code(), Some(2));
+}

@@ -1,0 +1,209 @@
+//! The closed loop (thesis section 3.1): robot pose → frame → detection →
+//! tracker → move → robot, one step per frame, with every step handed to the
+//! caller for recording.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use beadtrack_core::{AnyFrame, BeadDetection, Pose, RobotLink};
+use beadtrack_vision::Detector;
+use serde::{Deserialize, Serialize};
+
+use crate::thesis::{Decision, StopReason, ThesisTracker};
+
+/// Where frames come from: the simulator, a camera, or a recorded run.
+pub trait FrameSource {
+    /// The frame taken at `pose`; `index` counts frames from 0.
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String>;
+}
+
+/// One step of a run, as recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    /// Frame number, from 0.
+    pub index: u64,
+    /// The camera pose the robot reported for this frame.
+    pub pose: Pose,
+    /// Frame size.
+    pub width: usize,
+    /// Frame size.
+    pub height: usize,
+    /// What the vision pipeline found.
+    pub detection: BeadDetection,
+    /// What the tracker decided.
+    pub decision: Decision,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    /// Why it stopped.
+    pub stop: StopReason,
+    /// Frames taken.
+    pub frames: u64,
+}
+
+/// Runs the loop until the tracker stops, the robot refuses a move, a frame
+/// fails, `cancel` is set, or `record` fails. `record` sees every step with
+/// its frame before the move is sent.
+pub fn run_loop<S: FrameSource, R: RobotLink>(
+    source: &mut S,
+    detector: &mut Detector,
+    tracker: &mut ThesisTracker,
+    robot: &mut R,
+    cancel: &AtomicBool,
+    mut record: impl FnMut(&Step, &AnyFrame) -> Result<(), String>,
+) -> Outcome {
+    let mut index = 0u64;
+    loop {
+        let end = |stop: StopReason, frames: u64| Outcome { stop, frames };
+        if cancel.load(Ordering::Relaxed) {
+            return end(StopReason::Cancelled, index);
+        }
+        let pose = match robot.current_pose() {
+            Ok(p) => p,
+            Err(e) => return end(StopReason::RobotRefused { message: e.to_string() }, index),
+        };
+        let frame = match source.capture(pose, index) {
+            Ok(f) => f,
+            Err(message) => return end(StopReason::FrameError { message }, index),
+        };
+        let detection = match detector.detect(&frame) {
+            Ok(d) => d,
+            Err(e) => return end(StopReason::FrameError { message: e.to_string() }, index),
+        };
+        let decision = tracker.step(&detection, frame.width(), frame.height(), pose);
+        let step = Step { index, pose, width: frame.width(), height: frame.height(), detection, decision };
+        if let Err(message) = record(&step, &frame) {
+            return end(StopReason::FrameError { message: format!("recording: {message}") }, index + 1);
+        }
+        index += 1;
+        if let Some(stop) = step.decision.stop {
+            return end(stop, index);
+        }
+        if step.decision.action == "move"
+            && let Err(e) = robot.send_move(step.decision.command)
+        {
+            return end(StopReason::RobotRefused { message: e.to_string() }, index);
+        }
+    }
+}
+
+/// A robot that replays recorded poses and collects the moves sent to it.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayRobot {
+    poses: Vec<Pose>,
+    next: usize,
+    /// Moves received, in order.
+    pub moves: Vec<beadtrack_core::Move>,
+}
+
+impl ReplayRobot {
+    /// Replays `poses`, one per frame.
+    pub fn new(poses: Vec<Pose>) -> ReplayRobot {
+        ReplayRobot { poses, next: 0, moves: Vec::new() }
+    }
+}
+
+impl RobotLink for ReplayRobot {
+    fn current_pose(&mut self) -> Result<Pose, beadtrack_core::RobotError> {
+        let p = self
+            .poses
+            .get(self.next)
+            .copied()
+            .ok_or_else(|| beadtrack_core::RobotError::Link("the recording has no more poses".into()))?;
+        self.next += 1;
+        Ok(p)
+    }
+    fn send_move(&mut self, m: beadtrack_core::Move) -> Result<(), beadtrack_core::RobotError> {
+        self.moves.push(m);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Calibration, TrackerConfig};
+    use beadtrack_core::{Frame, Move, RobotError};
+
+    struct Flat;
+    impl FrameSource for Flat {
+        fn capture(&mut self, _: Pose, _: u64) -> Result<AnyFrame, String> {
+            Ok(AnyFrame::U16(Frame::filled(64, 48, 5000)))
+        }
+    }
+
+    /// A diagonal bright band: a bead in every frame.
+    struct Band;
+    impl FrameSource for Band {
+        fn capture(&mut self, _: Pose, _: u64) -> Result<AnyFrame, String> {
+            let (w, h) = (160, 128);
+            let data = (0..w * h)
+                .map(|i| {
+                    let (x, y) = ((i % w) as f64, (i / w) as f64);
+                    if (y - 0.5 * x - 20.0).abs() < 8.0 { 9000 } else { 5000 + (i * 7919 % 97) as u16 }
+                })
+                .collect();
+            Ok(AnyFrame::U16(Frame::from_vec(w, h, data).unwrap()))
+        }
+    }
+
+    struct Robot {
+        refuse: bool,
+        pose: Pose,
+    }
+    impl RobotLink for Robot {
+        fn current_pose(&mut self) -> Result<Pose, RobotError> {
+            Ok(self.pose)
+        }
+        fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
+            if self.refuse {
+                return Err(RobotError::Link("refused for the test".into()));
+            }
+            self.pose = self.pose.moved(m);
+            Ok(())
+        }
+    }
+
+    fn parts() -> (Detector, ThesisTracker) {
+        (
+            Detector::new(beadtrack_vision::DetectConfig::default()).unwrap(),
+            ThesisTracker::new(TrackerConfig::default(), Calibration::with_scale(0.1)),
+        )
+    }
+
+    #[test]
+    fn frames_without_a_bead_end_the_run_after_max_misses() {
+        let (mut d, mut t) = parts();
+        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let mut seen = 0;
+        let out = run_loop(&mut Flat, &mut d, &mut t, &mut r, &AtomicBool::new(false), |_, _| {
+            seen += 1;
+            Ok(())
+        });
+        assert_eq!((out.stop, out.frames, seen), (StopReason::NoBead, 3, 3));
+    }
+
+    #[test]
+    fn a_refused_move_ends_the_run_with_the_reason() {
+        let (mut d, mut t) = parts();
+        let mut r = Robot { refuse: true, pose: Pose::default() };
+        let out = run_loop(&mut Band, &mut d, &mut t, &mut r, &AtomicBool::new(false), |_, _| Ok(()));
+        assert!(matches!(out.stop, StopReason::RobotRefused { ref message } if message.contains("refused")), "{out:?}");
+        assert_eq!(out.frames, 1, "the refused step is recorded");
+    }
+
+    #[test]
+    fn cancelling_stops_before_the_next_frame() {
+        let (mut d, mut t) = parts();
+        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let cancel = AtomicBool::new(false);
+        let out = run_loop(&mut Band, &mut d, &mut t, &mut r, &cancel, |s, _| {
+            if s.index == 1 {
+                cancel.store(true, Ordering::Relaxed);
+            }
+            Ok(())
+        });
+        assert_eq!((out.stop, out.frames), (StopReason::Cancelled, 2));
+    }
+}
