@@ -104,6 +104,26 @@ impl Calibration {
         [a * x + c * y, b * x + d * y]
     }
 
+    /// The tool (TCP) move that carries the image centre by `image_move`
+    /// when the tool is at `theta_deg`: with the camera `camera_offset_mm`
+    /// off the TCP, turning by `dθ` swings the image centre round the TCP,
+    /// and the translation makes up for it. The simulator moves the image
+    /// centre directly; a real robot link sends this.
+    pub fn tcp_move(&self, image_move: beadtrack_core::Move, theta_deg: f64) -> beadtrack_core::Move {
+        let rot = |deg: f64, v: [f64; 2]| {
+            let (s, c) = deg.to_radians().sin_cos();
+            [c * v[0] - s * v[1], s * v[0] + c * v[1]]
+        };
+        let o = self.camera_offset_mm;
+        let before = rot(theta_deg, o);
+        let after = rot(theta_deg + image_move.dtheta_deg, o);
+        beadtrack_core::Move::new(
+            image_move.dx_mm - (after[0] - before[0]),
+            image_move.dy_mm - (after[1] - before[1]),
+            image_move.dtheta_deg,
+        )
+    }
+
     /// The scale from lines of known length measured in the image (the
     /// thesis's paper-lines method): least squares over `(length_px, length_mm)`.
     pub fn scale_from_lines(lines: &[(f64, f64)]) -> Result<f64, CalibrationError> {
@@ -213,6 +233,18 @@ mod tests {
                 assert!((g - t).abs() < 1e-9, "{ang} {flip}: {got:?}");
             }
         }
+    }
+
+    #[test]
+    fn tcp_moves_make_up_for_the_camera_offset() {
+        let mut c = Calibration::with_scale(0.1);
+        c.camera_offset_mm = [0.0, 50.0];
+        // No turn: the TCP moves like the image centre.
+        let m = beadtrack_core::Move::new(3.0, -2.0, 0.0);
+        assert_eq!(c.tcp_move(m, 10.0), m);
+        // A 90° turn in place swings a centre 50 mm along +y to -x: the TCP makes up +50, -50.
+        let t = c.tcp_move(beadtrack_core::Move::new(0.0, 0.0, 90.0), 0.0);
+        assert!((t.dx_mm - 50.0).abs() < 1e-9 && (t.dy_mm - 50.0).abs() < 1e-9, "{t:?}");
     }
 
     #[test]
