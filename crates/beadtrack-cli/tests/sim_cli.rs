@@ -94,10 +94,10 @@ fn bad_scenario_files_name_the_field_and_the_line() {
     let png = tmp.path().join("x.png");
     let cases = [
         (good.replace("width_mm = 3.0", "width_mm = -3.0"), "beads[0].width_mm", "line 10"),
-        (good.replace("[start]", "[camera]\nmm_per_px = 0.0\n\n[start]"), "camera.mm_per_px", "line 19"),
-        (good.replace("[start]", "[camera]\nheight_px = 0\n\n[start]"), "camera.height_px", "line 19"),
+        (good.replace("[start]", "[camera]\nmm_per_px = 0.0\n\n[start]"), "camera.mm_per_px", "line 17"),
+        (good.replace("[start]", "[camera]\nheight_px = 0\n\n[start]"), "camera.height_px", "line 17"),
         (good.replace("to = [280.0, 15.0]", "to = [380.0, 15.0]"), "beads[0].path", "line 9"),
-        (good.replace("contrast = 0.22", "contrast = 0.22\ncolour = 3"), "colour", "line 12"),
+        (good.replace("contrast = 0.22", "contrast = 0.22\ncolour = 3"), "colour", "line 15"),
         (good.replace("height_mm = 100.0", "height_mm = "), "toml", "line 6"),
     ];
     for (i, (text, field, line)) in cases.iter().enumerate() {

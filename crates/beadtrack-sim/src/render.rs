@@ -112,6 +112,10 @@ struct BeadConsts {
     contrast: f64,
     ripple: f64,
     inv_period: f64,
+    wobble_mm: f64,
+    inv_wobble_period: f64,
+    /// Phases (turns) of the two sines of each edge: [left a, left b, right a, right b].
+    wobble_phase: [f64; 4],
 }
 
 /// Camera pose as a map between image pixels and plate millimetres.
@@ -161,6 +165,8 @@ pub struct Simulator {
     fixed_pattern: Vec<f32>,
     sin: SinTable,
     bead_k: Vec<BeadConsts>,
+    /// Spatter spots: centre, radius (mm), gain.
+    spatter: Vec<(Spot, f64, f64)>,
     // Per-frame buffers.
     add: Vec<f32>,
     bead_d: Vec<f32>,
@@ -274,9 +280,26 @@ impl Simulator {
                 contrast: b.contrast,
                 ripple: b.ripple_contrast,
                 inv_period: if b.ripple_period_mm > 0.0 { 1.0 / b.ripple_period_mm } else { 0.0 },
+                wobble_mm: b.edge_wobble_mm,
+                inv_wobble_period: 1.0 / b.edge_wobble_period_mm.max(1e-6),
+                wobble_phase: [rng.random(), rng.random(), rng.random(), rng.random()],
             })
             .collect();
+        let mut spatter = Vec::new();
+        for (b, p) in sc.beads.iter().zip(&paths) {
+            let n = (b.spatter_per_100mm * p.length_mm() / 100.0).round() as usize;
+            for _ in 0..n {
+                let s = rng.random_range(0.0..p.length_mm());
+                let n = p.nearest(p.point_at(s));
+                let side = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+                let lateral = side * b.width_mm * rng.random_range(0.45..1.1);
+                let c = [n.point[0] - n.tangent[1] * lateral, n.point[1] + n.tangent[0] * lateral];
+                let radius = rng.random_range(0.08..0.25);
+                spatter.push((Spot { c }, radius, b.spatter_gain * rng.random_range(0.6..1.0)));
+            }
+        }
         Simulator {
+            spatter,
             bead_k,
             pieces,
             sin: SinTable::new(),
@@ -417,10 +440,23 @@ impl Simulator {
 
     /// Relative brightness added by bead `b` at distance `d_px` from its
     /// axis, `s_mm` along it.
-    fn bead_value(&self, b: usize, d_px: f64, s_mm: f64) -> f64 {
+    fn bead_value(&self, b: usize, signed_d_px: f64, s_mm: f64) -> f64 {
         let k = &self.bead_k[b];
         let width = k.width0_mm + k.dwidth_per_mm * s_mm;
-        let half = k.half_per_mm * width;
+        let mut half = k.half_per_mm * width;
+        let d_px = signed_d_px.abs();
+        // Beyond the widest the edge can wander, plus the soft edge: nothing.
+        if d_px > half + k.half_per_mm * 2.0 * k.wobble_mm + 0.5 / k.inv_soft {
+            return 0.0;
+        }
+        if k.wobble_mm > 0.0 {
+            // Each edge wanders on its own: two incommensurate sines per side.
+            let t = s_mm * k.inv_wobble_period;
+            let side = if signed_d_px < 0.0 { 0 } else { 2 };
+            let w = 0.6 * self.sin.sin_turns(t + k.wobble_phase[side])
+                + 0.4 * self.sin.sin_turns(2.7 * t + k.wobble_phase[side + 1]);
+            half += k.half_per_mm * 2.0 * k.wobble_mm * w;
+        }
         let edge = smoothstep((half - d_px) * k.inv_soft + 0.5);
         if edge <= 0.0 {
             return 0.0;
@@ -482,10 +518,13 @@ impl Simulator {
                 for v in v0..v1 {
                     let (lo, hi) = band(ia, ab, len, reach, v, u0, u1);
                     for u in lo..hi {
-                        let (d, t) = seg_dist([u as f64, v as f64], ia, ab, inv);
+                        let p = [u as f64, v as f64];
+                        let (d, t) = seg_dist(p, ia, ab, inv);
                         let i = v * w + u;
-                        if (d as f32) < bead_d[i] {
-                            bead_d[i] = d as f32;
+                        if (d as f32) < bead_d[i].abs() {
+                            // Signed: negative on the left of travel (as seen in the image).
+                            let cross = (p[0] - ia[0]) * ab[1] - (p[1] - ia[1]) * ab[0];
+                            bead_d[i] = if cross < 0.0 { d as f32 } else { -(d as f32) };
                             bead_s[i] = (s0 + t * len_mm) as f32;
                             bead_i[i] = bi.min(255) as u8;
                         }
@@ -499,6 +538,7 @@ impl Simulator {
         let mut add = std::mem::take(&mut self.add);
         self.splat_scratches_into(pose, &mut add);
         self.splat_spots_into(pose, &mut add);
+        self.splat_spatter_into(pose, &mut add);
         self.add = add;
     }
 
@@ -522,6 +562,24 @@ impl Simulator {
                     let p = [u as f64, v as f64];
                     let (d, _) = seg_dist(p, ia, ab, inv);
                     add[v * w + u] += (sc.contrast * (k * d * d).exp()) as f32;
+                }
+            }
+        }
+    }
+
+    fn splat_spatter_into(&self, pose: Pose, add: &mut [f32]) {
+        let proj = self.projection(pose);
+        let m = self.sc.camera.mm_per_px;
+        let w = self.sc.camera.width_px;
+        for (s, radius, gain) in &self.spatter {
+            let sigma = (radius / m).max(0.5);
+            let k = -0.5 / (sigma * sigma);
+            let c = proj.to_image(s.c);
+            let Some((u0, u1, v0, v1)) = self.segment_box(c, c, 3.0 * sigma) else { continue };
+            for v in v0..v1 {
+                for u in u0..u1 {
+                    let (dx, dy) = (u as f64 - c[0], v as f64 - c[1]);
+                    add[v * w + u] += (gain * (k * (dx * dx + dy * dy)).exp()) as f32;
                 }
             }
         }

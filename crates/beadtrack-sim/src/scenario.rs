@@ -143,6 +143,26 @@ pub struct Bead {
     /// Relative amplitude of the ripples.
     #[serde(default = "default_ripple_contrast")]
     pub ripple_contrast: f64,
+    /// Irregular edges: each edge wanders in and out by up to this much (mm),
+    /// independently on the two sides; 0 gives straight edges.
+    #[serde(default)]
+    pub edge_wobble_mm: f64,
+    /// Typical length of one edge wander (mm).
+    #[serde(default = "default_wobble_period")]
+    pub edge_wobble_period_mm: f64,
+    /// Spatter beads beside the weld, per 100 mm of bead.
+    #[serde(default)]
+    pub spatter_per_100mm: f64,
+    /// Relative brightness of a spatter bead.
+    #[serde(default = "default_spatter_gain")]
+    pub spatter_gain: f64,
+}
+
+fn default_wobble_period() -> f64 {
+    4.0
+}
+fn default_spatter_gain() -> f64 {
+    0.25
 }
 
 fn default_bead_contrast() -> f64 {
@@ -353,6 +373,16 @@ impl Scenario {
             }
             nonneg(&f("edge_softness_mm"), b.edge_softness_mm)?;
             nonneg(&f("ripple_period_mm"), b.ripple_period_mm)?;
+            nonneg(&f("edge_wobble_mm"), b.edge_wobble_mm)?;
+            if b.edge_wobble_mm >= 0.5 * b.width_mm.min(b.end_width_mm.unwrap_or(b.width_mm)) {
+                return err(
+                    &f("edge_wobble_mm"),
+                    format!("must be less than half the width, got {}", b.edge_wobble_mm),
+                );
+            }
+            pos(&f("edge_wobble_period_mm"), b.edge_wobble_period_mm)?;
+            nonneg(&f("spatter_per_100mm"), b.spatter_per_100mm)?;
+            nonneg(&f("spatter_gain"), b.spatter_gain)?;
             let path = b.path.build();
             let n = 64;
             for k in 0..=n {
