@@ -39,6 +39,7 @@
 //! ```
 
 pub mod canny;
+pub mod centerline;
 pub mod config;
 pub mod crop;
 mod error;
