@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use beadtrack_core::{AnyFrame, Pose};
 use beadtrack_sim::{GroundTruth, SimRobot, Simulator};
 use beadtrack_track::run::{self, FrameSource, ReplayRobot, Step};
-use beadtrack_track::{Calibration, StopReason, ThesisTracker, TrackerConfig};
+use beadtrack_track::{Calibration, CentreConfig, CentreTracker, StopReason, ThesisTracker, Tracker, TrackerConfig};
 use beadtrack_vision::{DetectConfig, Detector};
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
@@ -32,9 +32,12 @@ pub struct JobConfig {
     /// The vision pipeline.
     #[serde(default)]
     pub detect: DetectConfig,
-    /// The tracker.
+    /// The thesis tracker.
     #[serde(default)]
     pub tracker: TrackerConfig,
+    /// beadtrack's centreline tracker.
+    #[serde(default)]
+    pub beadtrack: CentreConfig,
     /// Pixel ↔ mm; the simulated camera's own when absent.
     #[serde(default)]
     pub calibration: Option<Calibration>,
@@ -61,11 +64,22 @@ impl JobConfig {
 }
 
 /// Which tracker.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum TrackerArg {
     /// The thesis's push tracker (sections 4.2.3, 4.2.4), faithfully.
     Thesis,
+    /// beadtrack's centreline tracker with width and history gating (first version).
+    Beadtrack,
+}
+
+impl TrackerArg {
+    fn build(self, cfg: &JobConfig, calibration: Calibration) -> Box<dyn Tracker + Send> {
+        match self {
+            TrackerArg::Thesis => Box::new(ThesisTracker::new(cfg.tracker.clone(), calibration)),
+            TrackerArg::Beadtrack => Box::new(CentreTracker::new(cfg.beadtrack.clone(), calibration)),
+        }
+    }
 }
 
 /// The simulator as a frame source.
@@ -133,6 +147,7 @@ pub struct Summary {
 fn summarise(
     scenario: &str,
     seed: u64,
+    tracker: TrackerArg,
     sim: &Simulator,
     steps: &[(Step, GroundTruth)],
     outcome: &run::Outcome,
@@ -151,7 +166,7 @@ fn summarise(
         .unwrap_or(f64::NAN);
     Summary {
         scenario: scenario.into(),
-        tracker: TrackerArg::Thesis,
+        tracker,
         seed,
         images: outcome.frames,
         mean_offset_mm: if rest.is_empty() { f64::NAN } else { rest.iter().sum::<f64>() / n },
@@ -172,21 +187,22 @@ fn summarise(
 struct Job {
     sim: Simulator,
     detector: Detector,
-    tracker: ThesisTracker,
+    tracker: Box<dyn Tracker + Send>,
+    tracker_kind: TrackerArg,
     robot: SimRobot,
     seed: u64,
     calibration: Calibration,
 }
 
-fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64) -> Result<Job> {
+fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64, kind: TrackerArg) -> Result<Job> {
     let calibration = cfg.calibration.clone().unwrap_or_else(|| Calibration::with_scale(sc.camera.mm_per_px));
     calibration.validate()?;
     let sim = Simulator::new(sc);
     let start = sim.start_pose(seed);
     let robot = SimRobot::new(sim.scenario(), start, seed);
     let detector = Detector::new(cfg.detect.clone()).context("invalid detection config")?;
-    let tracker = ThesisTracker::new(cfg.tracker.clone(), calibration.clone());
-    Ok(Job { sim, detector, tracker, robot, seed, calibration })
+    let tracker = kind.build(cfg, calibration.clone());
+    Ok(Job { sim, detector, tracker, tracker_kind: kind, robot, seed, calibration })
 }
 
 /// Runs one job; `record` also sees the ground truth.
@@ -197,6 +213,7 @@ fn run_job(
 ) -> (Vec<(Step, GroundTruth)>, run::Outcome) {
     let mut steps = Vec::new();
     let Job { sim, detector, tracker, robot, seed, .. } = job;
+    let tracker: &mut dyn Tracker = tracker.as_mut();
     // The simulator renders through a mutable borrow; truth needs a shared one,
     // so truths are computed from a clone of the (immutable) scenario geometry.
     let truth_sim = sim.clone();
@@ -266,7 +283,7 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let scenario_toml = toml::to_string(&sc).unwrap_or_default();
     let cfg = JobConfig::load(a.config.as_deref())?;
     let scenario = sc.name.clone();
-    let mut job = build_job(sc, &cfg, a.seed)?;
+    let mut job = build_job(sc, &cfg, a.seed, a.tracker)?;
     let dir =
         fresh_dir(a.out.clone().unwrap_or_else(|| PathBuf::from(format!("target/runs/{scenario}-seed{}", a.seed))))?;
     let used = JobConfig { calibration: Some(job.calibration.clone()), ..cfg };
@@ -283,7 +300,7 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         // A second Ctrl-C while stopping is ignored; the run ends after the current frame.
         let _ = ctrlc::set_handler(move || c.store(true, Ordering::Relaxed));
     }
-    let bar = indicatif::ProgressBar::new(job.tracker.config().max_images as u64);
+    let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} {pos} frames  {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
@@ -306,7 +323,7 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         Ok(())
     });
     bar.finish_and_clear();
-    let mut summary = summarise(&scenario, a.seed, &job.sim, &steps, &outcome);
+    let mut summary = summarise(&scenario, a.seed, job.tracker_kind, &job.sim, &steps, &outcome);
     summary.run_dir = Some(dir.display().to_string());
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
     if a.json {
@@ -359,14 +376,19 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
         bail!("{}: the log is empty", a.dir.display());
     }
     let calibration = cfg.calibration.clone().context("config.toml has no [calibration]")?;
+    let run_info: Value = std::fs::read_to_string(a.dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    let kind: TrackerArg = serde_json::from_value(run_info["tracker"].clone()).unwrap_or(TrackerArg::Thesis);
     let mut detector = Detector::new(cfg.detect.clone())?;
-    let mut tracker = ThesisTracker::new(cfg.tracker.clone(), calibration);
+    let mut tracker = kind.build(&cfg, calibration);
     let mut robot = ReplayRobot::new(recorded.iter().map(|s| s.pose).collect());
     let mut source = DirSource { dir: a.dir.join("frames") };
     let cancel = AtomicBool::new(false);
     let mut differences = 0usize;
     let mut replayed = 0usize;
-    let outcome = run::run_loop(&mut source, &mut detector, &mut tracker, &mut robot, &cancel, |step, _| {
+    let outcome = run::run_loop(&mut source, &mut detector, tracker.as_mut(), &mut robot, &cancel, |step, _| {
         let i = step.index as usize;
         replayed += 1;
         match recorded.get(i) {
@@ -436,6 +458,9 @@ pub struct EvalArgs {
     /// Print the table as JSON instead.
     #[arg(long)]
     json: bool,
+    /// Trackers to compare.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "thesis,beadtrack")]
+    trackers: Vec<TrackerArg>,
 }
 
 /// Runs `beadtrack eval`.
@@ -453,7 +478,15 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         bail!("--seeds must be at least 1");
     }
     std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
-    let jobs: Vec<(usize, u64)> = (0..scenarios.len()).flat_map(|i| (0..a.seeds).map(move |s| (i, s))).collect();
+    let trackers = a.trackers.clone();
+    let jobs: Vec<(usize, u64, TrackerArg)> = (0..scenarios.len())
+        .flat_map(|i| {
+            (0..a.seeds).flat_map({
+                let t = trackers.clone();
+                move |s| t.clone().into_iter().map(move |k| (i, s, k))
+            })
+        })
+        .collect();
     let bar = indicatif::ProgressBar::new(jobs.len() as u64);
     if a.json {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
@@ -461,50 +494,55 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
     let cancel = AtomicBool::new(false);
     let results: Vec<Result<Summary>> = jobs
         .par_iter()
-        .map(|&(i, seed)| {
-            let mut job = build_job(scenarios[i].clone(), &cfg, seed)?;
+        .map(|&(i, seed, kind)| {
+            let mut job = build_job(scenarios[i].clone(), &cfg, seed, kind)?;
             let (steps, outcome) = run_job(&mut job, &cancel, |_, _, _| Ok(()));
             bar.inc(1);
-            Ok(summarise(&scenarios[i].name, seed, &job.sim, &steps, &outcome))
+            Ok(summarise(&scenarios[i].name, seed, kind, &job.sim, &steps, &outcome))
         })
         .collect();
     bar.finish_and_clear();
     let runs: Vec<Summary> = results.into_iter().collect::<Result<_>>()?;
     let mut rows = Vec::new();
     for sc in &scenarios {
-        let rs: Vec<&Summary> = runs.iter().filter(|r| r.scenario == sc.name).collect();
-        let n = rs.len() as f64;
-        let mean = |f: fn(&Summary) -> f64| rs.iter().map(|r| f(r)).filter(|v| v.is_finite()).sum::<f64>() / n;
-        let mut stops: Vec<&str> = rs.iter().map(|r| r.stop_reason.as_str()).collect();
-        stops.sort();
-        stops.dedup();
-        let stop_counts: Vec<String> =
-            stops.iter().map(|s| format!("{s} {}", rs.iter().filter(|r| r.stop_reason == *s).count())).collect();
-        rows.push(json!({
-            "scenario": sc.name,
-            "runs": rs.len(),
-            "images": mean(|r| r.images as f64),
-            "mean_offset_mm": mean(|r| r.mean_offset_mm),
-            "max_offset_mm": rs.iter().map(|r| r.max_offset_mm).fold(f64::NAN, f64::max),
-            "frac_below_1mm": mean(|r| r.frac_below_1mm),
-            "frac_below_2mm": mean(|r| r.frac_below_2mm),
-            "frac_below_5mm": mean(|r| r.frac_below_5mm),
-            "end_error_mm": mean(|r| r.end_error_mm),
-            "stops": stop_counts.join(", "),
-            "thesis_mean_offset_mm": thesis_mean_mm(&sc.name),
-        }));
-        plot_offsets(&a.out.join(format!("{}.svg", sc.name)), &sc.name, &rs)?;
+        for kind in &trackers {
+            let rs: Vec<&Summary> = runs.iter().filter(|r| r.scenario == sc.name && r.tracker == *kind).collect();
+            let n = rs.len() as f64;
+            let mean = |f: fn(&Summary) -> f64| rs.iter().map(|r| f(r)).filter(|v| v.is_finite()).sum::<f64>() / n;
+            let mut stops: Vec<&str> = rs.iter().map(|r| r.stop_reason.as_str()).collect();
+            stops.sort();
+            stops.dedup();
+            let stop_counts: Vec<String> =
+                stops.iter().map(|s| format!("{s} {}", rs.iter().filter(|r| r.stop_reason == *s).count())).collect();
+            rows.push(json!({
+                "scenario": sc.name,
+                "tracker": kind,
+                "runs": rs.len(),
+                "images": mean(|r| r.images as f64),
+                "mean_offset_mm": mean(|r| r.mean_offset_mm),
+                "max_offset_mm": rs.iter().map(|r| r.max_offset_mm).fold(f64::NAN, f64::max),
+                "frac_below_1mm": mean(|r| r.frac_below_1mm),
+                "frac_below_2mm": mean(|r| r.frac_below_2mm),
+                "frac_below_5mm": mean(|r| r.frac_below_5mm),
+                "end_error_mm": mean(|r| r.end_error_mm),
+                "stops": stop_counts.join(", "),
+                "thesis_mean_offset_mm": thesis_mean_mm(&sc.name),
+            }));
+        }
+        let all: Vec<&Summary> = runs.iter().filter(|r| r.scenario == sc.name && r.seed == 0).collect();
+        plot_offsets(&a.out.join(format!("{}.svg", sc.name)), &sc.name, &all)?;
     }
-    let report = json!({ "tracker": "thesis", "seeds": a.seeds, "rows": rows, "runs": runs });
+    let report = json!({ "trackers": trackers, "seeds": a.seeds, "rows": rows, "runs": runs });
     std::fs::write(a.out.join("eval.json"), serde_json::to_string_pretty(&report)?)?;
     let mut csv = String::from(
-        "scenario,runs,images,mean_offset_mm,max_offset_mm,frac_below_1mm,frac_below_2mm,frac_below_5mm,end_error_mm,thesis_mean_offset_mm,stops\n",
+        "scenario,tracker,runs,images,mean_offset_mm,max_offset_mm,frac_below_1mm,frac_below_2mm,frac_below_5mm,end_error_mm,thesis_mean_offset_mm,stops\n",
     );
     for r in &rows {
         let f = |k: &str| r[k].as_f64().map(|v| format!("{v:.4}")).unwrap_or_default();
         csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
+            "{},{},{},{},{},{},{},{},{},{},{},\"{}\"\n",
             r["scenario"].as_str().unwrap_or(""),
+            r["tracker"].as_str().unwrap_or(""),
             r["runs"],
             f("images"),
             f("mean_offset_mm"),
@@ -519,19 +557,20 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
     }
     std::fs::write(a.out.join("eval.csv"), csv)?;
     if a.json {
-        println!("{}", json!({ "tracker": "thesis", "seeds": a.seeds, "rows": rows }));
+        println!("{}", json!({ "trackers": trackers, "seeds": a.seeds, "rows": rows }));
         return Ok(ExitCode::SUCCESS);
     }
-    println!("thesis tracker, {} seeds per scenario; offsets in mm, first image excluded\n", a.seeds);
+    println!("{} seeds per scenario; offsets in mm, first image excluded\n", a.seeds);
     println!(
-        "{:<13} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>7}  stops",
-        "scenario", "images", "mean", "max", "<1mm", "<2mm", "<5mm", "end mm", "thesis"
+        "{:<13} {:<9} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>7} {:>7}  stops",
+        "scenario", "tracker", "images", "mean", "max", "<1mm", "<2mm", "<5mm", "end mm", "thesis"
     );
     for r in &rows {
         let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
         println!(
-            "{:<13} {:>6.1} {:>6.2} {:>6.2} {:>5.0}% {:>5.0}% {:>5.0}% {:>7.1} {:>7}  {}",
+            "{:<13} {:<9} {:>6.1} {:>6.2} {:>6.2} {:>5.0}% {:>5.0}% {:>5.0}% {:>7.1} {:>7}  {}",
             r["scenario"].as_str().unwrap_or(""),
+            r["tracker"].as_str().unwrap_or(""),
             f("images"),
             f("mean_offset_mm"),
             f("max_offset_mm"),
@@ -555,7 +594,7 @@ fn plot_offsets(path: &Path, name: &str, runs: &[&Summary]) -> Result<()> {
     let root = SVGBackend::new(path, (720, 360)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{name}: offset per image (thesis tracker)"), ("sans-serif", 18))
+        .caption(format!("{name}: offset per image"), ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(50)
@@ -567,7 +606,7 @@ fn plot_offsets(path: &Path, name: &str, runs: &[&Summary]) -> Result<()> {
         chart
             .draw_series(LineSeries::new(r.offsets_mm.iter().enumerate().map(|(i, &v)| (i, v)), color.stroke_width(2)))
             .map_err(|e| anyhow::anyhow!("{e}"))?
-            .label(format!("seed {}", r.seed))
+            .label(format!("{:?} seed {}", r.tracker, r.seed).to_lowercase())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], color));
     }
     chart

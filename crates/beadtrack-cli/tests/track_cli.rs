@@ -156,13 +156,14 @@ fn eval_prints_the_table_and_writes_json_csv_and_plots() {
     let out = beadtrack(&["eval", "--seeds", "2", "--scenarios", "seq1a,seq2a", "--out", out_dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
-    let row = text.lines().find(|l| l.starts_with("seq1a")).unwrap();
+    let row = text.lines().find(|l| l.starts_with("seq1a") && l.contains("thesis ")).unwrap();
     assert!(row.contains("0.46"), "the thesis's figure is beside ours: {row}");
+    assert!(text.lines().any(|l| l.starts_with("seq1a") && l.contains("beadtrack")), "both trackers: {text}");
     let v: Value = serde_json::from_str(&std::fs::read_to_string(out_dir.join("eval.json")).unwrap()).unwrap();
-    assert_eq!(v["rows"].as_array().unwrap().len(), 2);
-    assert_eq!(v["runs"].as_array().unwrap().len(), 4);
+    assert_eq!(v["rows"].as_array().unwrap().len(), 4, "2 scenarios x 2 trackers");
+    assert_eq!(v["runs"].as_array().unwrap().len(), 8);
     let csv = std::fs::read_to_string(out_dir.join("eval.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 3);
+    assert_eq!(csv.lines().count(), 5);
     let svg = std::fs::read_to_string(out_dir.join("seq2a.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.contains("offset"));
 }

@@ -8,7 +8,56 @@ use beadtrack_core::{AnyFrame, BeadDetection, Pose, RobotLink};
 use beadtrack_vision::Detector;
 use serde::{Deserialize, Serialize};
 
+use crate::centre::CentreTracker;
 use crate::thesis::{Decision, StopReason, ThesisTracker};
+
+/// A tracker: one decision per frame.
+pub trait Tracker {
+    /// Whether [`Tracker::decide`] needs the bead mask (costs the binary and
+    /// morphology stages in general mode).
+    fn needs_mask(&self) -> bool {
+        false
+    }
+    /// Decides on one frame of `width × height` pixels taken at `pose`;
+    /// `mask` is the bead mask in the crop of `det.roi` (empty unless needed).
+    fn decide(
+        &mut self,
+        det: &BeadDetection,
+        mask: &beadtrack_core::Frame<u8>,
+        width: usize,
+        height: usize,
+        pose: Pose,
+    ) -> Decision;
+}
+
+impl Tracker for ThesisTracker {
+    fn decide(
+        &mut self,
+        det: &BeadDetection,
+        _: &beadtrack_core::Frame<u8>,
+        width: usize,
+        height: usize,
+        pose: Pose,
+    ) -> Decision {
+        self.step(det, width, height, pose)
+    }
+}
+
+impl Tracker for CentreTracker {
+    fn needs_mask(&self) -> bool {
+        true
+    }
+    fn decide(
+        &mut self,
+        det: &BeadDetection,
+        mask: &beadtrack_core::Frame<u8>,
+        width: usize,
+        height: usize,
+        pose: Pose,
+    ) -> Decision {
+        self.step(det, mask, width, height, pose)
+    }
+}
 
 /// Where frames come from: the simulator, a camera, or a recorded run.
 pub trait FrameSource {
@@ -48,7 +97,7 @@ pub struct Outcome {
 pub fn run_loop<S: FrameSource, R: RobotLink>(
     source: &mut S,
     detector: &mut Detector,
-    tracker: &mut ThesisTracker,
+    tracker: &mut dyn Tracker,
     robot: &mut R,
     cancel: &AtomicBool,
     mut record: impl FnMut(&Step, &AnyFrame) -> Result<(), String>,
@@ -67,11 +116,12 @@ pub fn run_loop<S: FrameSource, R: RobotLink>(
             Ok(f) => f,
             Err(message) => return end(StopReason::FrameError { message }, index),
         };
-        let detection = match detector.detect(&frame) {
+        let found = if tracker.needs_mask() { detector.detect_with_stages(&frame) } else { detector.detect(&frame) };
+        let detection = match found {
             Ok(d) => d,
             Err(e) => return end(StopReason::FrameError { message: e.to_string() }, index),
         };
-        let decision = tracker.step(&detection, frame.width(), frame.height(), pose);
+        let decision = tracker.decide(&detection, &detector.stage_images().morph, frame.width(), frame.height(), pose);
         let step = Step { index, pose, width: frame.width(), height: frame.height(), detection, decision };
         if let Err(message) = record(&step, &frame) {
             return end(StopReason::FrameError { message: format!("recording: {message}") }, index + 1);

@@ -173,6 +173,18 @@ pub struct Decision {
     pub swapped: bool,
     /// Length travelled after this move (mm).
     pub travelled_mm: f64,
+    /// Centreline samples used (full-frame pixels); `beadtrack` tracker only.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub centerline_px: Vec<Point2>,
+    /// Samples or detections rejected, each with its reason.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rejected: Vec<String>,
+    /// Confidence in this frame's estimate, 0..1; `beadtrack` tracker only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confidence: Option<f64>,
+    /// Where the bead ends (workobject mm), once seen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub end_estimate_mm: Option<[f64; 2]>,
 }
 
 impl Decision {
@@ -189,7 +201,16 @@ impl Decision {
             red_zone_px: Vec::new(),
             swapped: false,
             travelled_mm: 0.0,
+            centerline_px: Vec::new(),
+            rejected: Vec::new(),
+            confidence: None,
+            end_estimate_mm: None,
         }
+    }
+
+    /// An empty decision with an action, for other trackers.
+    pub fn with_action(action: &str) -> Decision {
+        Decision::blank(action)
     }
 
     /// True when tracking ends here.

@@ -48,7 +48,7 @@ pub fn centerline(
     scratch: &mut CenterlineScratch,
 ) -> Centerline {
     let m = moments::mask_moments(mask);
-    if m.area < 2.0 || !(step_px > 0.0) {
+    if m.area < 2.0 || step_px.is_nan() || step_px <= 0.0 {
         return Centerline::default();
     }
     let a = m.opencv_orientation_rad();
