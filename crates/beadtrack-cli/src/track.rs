@@ -200,7 +200,11 @@ fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64, kind: Trac
     let sim = Simulator::new(sc);
     let start = sim.start_pose(seed);
     let robot = SimRobot::new(sim.scenario(), start, seed);
-    let detector = Detector::new(cfg.detect.clone()).context("invalid detection config")?;
+    let mut detect = cfg.detect.clone();
+    if kind == TrackerArg::Beadtrack {
+        detect.otsu.flatten_radius_px = cfg.beadtrack.flatten_radius_px;
+    }
+    let detector = Detector::new(detect).context("invalid detection config")?;
     let tracker = kind.build(cfg, calibration.clone());
     Ok(Job { sim, detector, tracker, tracker_kind: kind, robot, seed, calibration })
 }
@@ -381,7 +385,11 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(Value::Null);
     let kind: TrackerArg = serde_json::from_value(run_info["tracker"].clone()).unwrap_or(TrackerArg::Thesis);
-    let mut detector = Detector::new(cfg.detect.clone())?;
+    let mut detect = cfg.detect.clone();
+    if kind == TrackerArg::Beadtrack {
+        detect.otsu.flatten_radius_px = cfg.beadtrack.flatten_radius_px;
+    }
+    let mut detector = Detector::new(detect)?;
     let mut tracker = kind.build(&cfg, calibration);
     let mut robot = ReplayRobot::new(recorded.iter().map(|s| s.pose).collect());
     let mut source = DirSource { dir: a.dir.join("frames") };

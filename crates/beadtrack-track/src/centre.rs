@@ -10,8 +10,9 @@
 //! averaged over its neighbours to smooth irregular edges. When the
 //! centreline ends inside the frame, its end is the bead's end: the camera
 //! moves there and stops. When the bead is lost, the camera coasts along the
-//! last heading for a bounded distance before it gives up. Every rejection
-//! is recorded with its reason.
+//! last heading for a bounded distance before it gives up. The mask is
+//! thresholded against its local mean (`flatten_radius_px`), so a shadow
+//! keeps its bead. Every rejection is recorded with its reason.
 
 use beadtrack_core::{BeadDetection, Frame, Move, Point2, Pose};
 use beadtrack_vision::centerline::{CenterlineScratch, centerline};
@@ -42,6 +43,9 @@ pub struct CentreConfig {
     pub min_increment_mm: f64,
     /// Stop after this many images.
     pub max_images: usize,
+    /// Background flattening of the bead mask (px); it replaces
+    /// `detect.otsu.flatten_radius_px` for this tracker. 0 = off.
+    pub flatten_radius_px: usize,
 }
 
 impl Default for CentreConfig {
@@ -56,6 +60,7 @@ impl Default for CentreConfig {
             max_coast_mm: 10.0,
             min_increment_mm: 0.5,
             max_images: 400,
+            flatten_radius_px: 40,
         }
     }
 }

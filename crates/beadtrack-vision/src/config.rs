@@ -136,11 +136,16 @@ pub struct OtsuConfig {
     /// Below this separability η the frame holds no bead. The thesis's good
     /// frame had η = 0.67; Gaussian noise alone gives about 0.64 after stretching.
     pub min_separability: f64,
+    /// Background flattening for the bead mask (not in the thesis): when > 0,
+    /// the mask is Otsu's binarisation of the median image minus its local
+    /// mean over a (2r+1)² box, so that a darker zone (a shadow) keeps its
+    /// bead. 0 (default) is the thesis's global threshold.
+    pub flatten_radius_px: usize,
 }
 
 impl Default for OtsuConfig {
     fn default() -> Self {
-        OtsuConfig { min_separability: 0.3 }
+        OtsuConfig { min_separability: 0.3, flatten_radius_px: 0 }
     }
 }
 

@@ -132,6 +132,36 @@ fn matlab_graythresh_level(hist: &[u32; 256], total: u64) -> f64 {
     if count == 0 { 0.0 } else { sum as f64 / count as f64 / 255.0 }
 }
 
+/// `src` minus its local mean over a `(2r+1)²` box (clipped at the border),
+/// plus 128, saturated: a background-flattened image for thresholding.
+/// Uses an integral image, so the cost does not depend on `r`.
+pub fn flatten(src: &Frame<u8>, r: usize, integral: &mut Vec<u32>, dst: &mut Frame<u8>) {
+    let (w, h) = (src.width(), src.height());
+    dst.reshape(w, h);
+    integral.clear();
+    integral.resize((w + 1) * (h + 1), 0);
+    for y in 0..h {
+        let mut row = 0u32;
+        for x in 0..w {
+            row += u32::from(src.as_slice()[y * w + x]);
+            integral[(y + 1) * (w + 1) + x + 1] = integral[y * (w + 1) + x + 1] + row;
+        }
+    }
+    for y in 0..h {
+        let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
+        for x in 0..w {
+            let (x0, x1) = (x.saturating_sub(r), (x + r + 1).min(w));
+            let sum = integral[y1 * (w + 1) + x1] + integral[y0 * (w + 1) + x0]
+                - integral[y0 * (w + 1) + x1]
+                - integral[y1 * (w + 1) + x0];
+            let n = ((y1 - y0) * (x1 - x0)) as u32;
+            let mean = (sum + n / 2) / n;
+            let v = i32::from(src.as_slice()[y * w + x]) - mean as i32 + 128;
+            dst.as_mut_slice()[y * w + x] = v.clamp(0, 255) as u8;
+        }
+    }
+}
+
 /// Binarises: 255 where `src > level`, else 0.
 pub fn binarize(src: &Frame<u8>, level: u8, dst: &mut Frame<u8>) {
     dst.reshape(src.width(), src.height());
@@ -143,6 +173,37 @@ pub fn binarize(src: &Frame<u8>, level: u8, dst: &mut Frame<u8>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn flattening_keeps_a_bead_in_a_dark_zone() {
+        // Background 200 on the left, 80 on the right (a shadow); a 6 px bead 40 levels brighter on both.
+        let (w, h) = (200, 40);
+        let img = Frame::from_vec(
+            w,
+            h,
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    let base = if x < 100 { 200 } else { 80 };
+                    if (17..23).contains(&y) { base + 40 } else { base }
+                })
+                .collect(),
+        )
+        .unwrap();
+        let (mut flat, mut integral, mut bin) = (Frame::default(), Vec::new(), Frame::default());
+        flatten(&img, 15, &mut integral, &mut flat);
+        let mut hist = [0u32; 256];
+        histogram_u8(&flat, &mut hist);
+        binarize(&flat, otsu_from_histogram(&hist).level, &mut bin);
+        for x in [20, 180] {
+            assert_eq!(bin.get(x, 20), Some(255), "bead at x = {x}");
+            assert_eq!(bin.get(x, 5), Some(0), "background at x = {x}");
+        }
+        // The global threshold loses the bead in the dark zone.
+        histogram_u8(&img, &mut hist);
+        binarize(&img, otsu_from_histogram(&hist).level, &mut bin);
+        assert_eq!(bin.get(180, 20), Some(0));
+    }
 
     #[test]
     fn constant_histogram_has_no_separability() {

@@ -88,6 +88,8 @@ struct Workspace {
     canny: CannyScratch,
     points: Vec<Point2>,
     hist: [u32; 256],
+    flat: Frame<u8>,
+    integral: Vec<u32>,
 }
 
 impl Default for Workspace {
@@ -101,6 +103,8 @@ impl Default for Workspace {
             canny: CannyScratch::default(),
             points: Vec::new(),
             hist: [0; 256],
+            flat: Frame::default(),
+            integral: Vec::new(),
         }
     }
 }
@@ -329,7 +333,15 @@ impl Detector {
 
         let needs_mask = stages || source == CannySource::Morph || mode == DetectionMode::Straight;
         if needs_mask {
-            otsu::binarize(&ws.images.median, o.level, &mut ws.images.binary);
+            if cfg.otsu.flatten_radius_px > 0 {
+                otsu::flatten(&ws.images.median, cfg.otsu.flatten_radius_px, &mut ws.integral, &mut ws.flat);
+                let mut hist = [0u32; 256];
+                otsu::histogram_u8(&ws.flat, &mut hist);
+                let level = otsu::otsu_from_histogram(&hist).level;
+                otsu::binarize(&ws.flat, level, &mut ws.images.binary);
+            } else {
+                otsu::binarize(&ws.images.median, o.level, &mut ws.images.binary);
+            }
             let imgs = &mut ws.images;
             imgs.morph.reshape(imgs.binary.width(), imgs.binary.height());
             imgs.morph.as_mut_slice().copy_from_slice(imgs.binary.as_slice());
