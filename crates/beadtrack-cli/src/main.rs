@@ -15,13 +15,16 @@ use clap::{Parser, Subcommand};
 /// The commented default configuration, also the reference for `DetectConfig::default()`.
 pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../configs/default.toml");
 
-const ABOUT: &str = "Weld bead tracking with an infrared (or any grey-scale) camera.
+const ABOUT: &str = "Weld bead tracking with an infrared (or any grey-scale) camera on a robot.
 
 beadtrack finds the weld bead in each frame with the pipeline of the thesis
 \"Weld bead tracking by use of an infrared vision system\" (2014, chapter 4):
-crop, contrast stretch, median filter, Otsu, morphology, Canny, then either
-Hough lines and an axis-aligned rectangle (straight mode) or the convex hull
-and a minimum-area rectangle (general mode, the default).";
+crop, contrast stretch, median filter, Otsu, morphology, Canny, then the
+convex hull and a minimum-area rectangle (general mode) or Hough lines
+(straight mode). It decides where the camera goes next (the thesis's push
+tracker, or beadtrack's centreline tracker), moves the robot, and records
+every frame with its pose. A built-in simulator (plates, beads, lamp, IR
+camera, robot) gives ground truth, so every figure can be measured.";
 
 const AFTER_HELP: &str = "Examples:
   beadtrack track                                   track the default simulated plate, with a report

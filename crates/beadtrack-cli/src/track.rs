@@ -254,7 +254,7 @@ pub struct TrackArgs {
     /// Tracker.
     #[arg(long, value_enum, default_value = "thesis")]
     tracker: TrackerArg,
-    /// Job config (TOML: [detect], [tracker], [calibration]); default configs/track.toml.
+    /// Job config (TOML: [detect], [tracker], [beadtrack], [calibration]); default configs/track.toml.
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Run directory (default: target/runs/<scenario>-seed<N>).
