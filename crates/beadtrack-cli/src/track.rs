@@ -74,6 +74,16 @@ pub enum TrackerArg {
 }
 
 impl TrackerArg {
+    /// The detection config this tracker runs with: the job's, with the
+    /// beadtrack tracker's own mask flattening.
+    fn detect_config(self, cfg: &JobConfig) -> DetectConfig {
+        let mut detect = cfg.detect.clone();
+        if self == TrackerArg::Beadtrack {
+            detect.otsu.flatten_radius_px = cfg.beadtrack.flatten_radius_px;
+        }
+        detect
+    }
+
     fn build(self, cfg: &JobConfig, calibration: Calibration) -> Box<dyn Tracker + Send> {
         match self {
             TrackerArg::Thesis => Box::new(ThesisTracker::new(cfg.tracker.clone(), calibration)),
@@ -200,11 +210,7 @@ fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64, kind: Trac
     let sim = Simulator::new(sc);
     let start = sim.start_pose(seed);
     let robot = SimRobot::new(sim.scenario(), start, seed);
-    let mut detect = cfg.detect.clone();
-    if kind == TrackerArg::Beadtrack {
-        detect.otsu.flatten_radius_px = cfg.beadtrack.flatten_radius_px;
-    }
-    let detector = Detector::new(detect).context("invalid detection config")?;
+    let detector = Detector::new(kind.detect_config(cfg)).context("invalid detection config")?;
     let tracker = kind.build(cfg, calibration.clone());
     Ok(Job { sim, detector, tracker, tracker_kind: kind, robot, seed, calibration })
 }
@@ -385,11 +391,7 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(Value::Null);
     let kind: TrackerArg = serde_json::from_value(run_info["tracker"].clone()).unwrap_or(TrackerArg::Thesis);
-    let mut detect = cfg.detect.clone();
-    if kind == TrackerArg::Beadtrack {
-        detect.otsu.flatten_radius_px = cfg.beadtrack.flatten_radius_px;
-    }
-    let mut detector = Detector::new(detect)?;
+    let mut detector = Detector::new(kind.detect_config(&cfg))?;
     let mut tracker = kind.build(&cfg, calibration);
     let mut robot = ReplayRobot::new(recorded.iter().map(|s| s.pose).collect());
     let mut source = DirSource { dir: a.dir.join("frames") };
