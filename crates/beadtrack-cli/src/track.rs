@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use beadtrack_core::{AnyFrame, Pose};
 use beadtrack_sim::{GroundTruth, SimRobot, Simulator};
 use beadtrack_track::run::{self, FrameSource, ReplayRobot, Step};
-use beadtrack_track::{Calibration, CentreConfig, CentreTracker, StopReason, ThesisTracker, Tracker, TrackerConfig};
+use beadtrack_track::{BeadConfig, BeadTracker, Calibration, StopReason, ThesisTracker, Tracker, TrackerConfig};
 use beadtrack_vision::{DetectConfig, Detector};
 use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
@@ -35,9 +35,9 @@ pub struct JobConfig {
     /// The thesis tracker.
     #[serde(default)]
     pub tracker: TrackerConfig,
-    /// beadtrack's centreline tracker.
+    /// beadtrack's own tracker.
     #[serde(default)]
-    pub beadtrack: CentreConfig,
+    pub beadtrack: BeadConfig,
     /// Pixel ↔ mm; the simulated camera's own when absent.
     #[serde(default)]
     pub calibration: Option<Calibration>,
@@ -56,6 +56,7 @@ impl JobConfig {
         let cfg: JobConfig = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
         cfg.detect.validate().with_context(|| format!("in config {origin}"))?;
         cfg.tracker.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
+        cfg.beadtrack.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
         if let Some(c) = &cfg.calibration {
             c.validate().with_context(|| format!("in config {origin}: [calibration]"))?;
         }
@@ -69,7 +70,7 @@ impl JobConfig {
 pub enum TrackerArg {
     /// The thesis's push tracker (sections 4.2.3, 4.2.4), faithfully.
     Thesis,
-    /// beadtrack's centreline tracker with width and history gating (first version).
+    /// beadtrack's own: reads across the predicted axis, filters, gates jumps, searches, stops at the end.
     Beadtrack,
 }
 
@@ -87,7 +88,7 @@ impl TrackerArg {
     fn build(self, cfg: &JobConfig, calibration: Calibration) -> Box<dyn Tracker + Send> {
         match self {
             TrackerArg::Thesis => Box::new(ThesisTracker::new(cfg.tracker.clone(), calibration)),
-            TrackerArg::Beadtrack => Box::new(CentreTracker::new(cfg.beadtrack.clone(), calibration)),
+            TrackerArg::Beadtrack => Box::new(BeadTracker::new(cfg.beadtrack.clone(), calibration)),
         }
     }
 }

@@ -7,19 +7,24 @@
 //! - [`thesis`]: the thesis's push tracker (sections 4.2.3 and 4.2.4): the
 //!   first-image rule, the target at the middle of side 1-2, the red-zone
 //!   trap, and the stop rules;
-//! - [`centre`]: beadtrack's own tracker, which follows the bead's
-//!   centreline with width and history gating (issue #5, first version);
+//! - [`bead`]: beadtrack's own tracker, which reads the frame across the
+//!   bead's predicted axis, tells beads from plate edges, fits an arc with
+//!   outliers out, gates jumps, searches when the bead is lost and stops at
+//!   its end (issue #5);
+//! - [`filter`]: the bead's position, heading and curvature carried from
+//!   frame to frame (a Kalman filter), and the robust arc fit it fuses;
 //! - [`run`]: the closed loop over a [`run::FrameSource`], a detector and a
 //!   [`beadtrack_core::RobotLink`], recording every step.
 //!
 //! Nothing here reads files, talks to a network or sees ground truth.
 
+pub mod bead;
 pub mod calibration;
-pub mod centre;
+pub mod filter;
 pub mod run;
 pub mod thesis;
 
+pub use bead::{BeadConfig, BeadPolicy, BeadTracker};
 pub use calibration::{Calibration, CalibrationError};
-pub use centre::{CentreConfig, CentreTracker};
 pub use run::Tracker;
 pub use thesis::{Decision, StopReason, ThesisTracker, TrackerConfig};

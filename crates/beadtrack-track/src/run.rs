@@ -5,25 +5,26 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use beadtrack_core::{AnyFrame, BeadDetection, Pose, RobotLink};
-use beadtrack_vision::Detector;
+use beadtrack_vision::{Detector, StageImages};
 use serde::{Deserialize, Serialize};
 
-use crate::centre::CentreTracker;
+use crate::bead::BeadTracker;
 use crate::thesis::{Decision, StopReason, ThesisTracker};
 
 /// A tracker: one decision per frame.
 pub trait Tracker {
-    /// Whether [`Tracker::decide`] needs the bead mask (costs the binary and
-    /// morphology stages in general mode).
-    fn needs_mask(&self) -> bool {
+    /// Whether [`Tracker::decide`] needs the stage images (costs the binary
+    /// and morphology stages in general mode).
+    fn needs_stages(&self) -> bool {
         false
     }
     /// Decides on one frame of `width × height` pixels taken at `pose`;
-    /// `mask` is the bead mask in the crop of `det.roi` (empty unless needed).
+    /// `stages` are the detector's images of the crop `det.roi` (current
+    /// only when [`Tracker::needs_stages`]).
     fn decide(
         &mut self,
         det: &BeadDetection,
-        mask: &beadtrack_core::Frame<u8>,
+        stages: &StageImages,
         width: usize,
         height: usize,
         pose: Pose,
@@ -31,31 +32,24 @@ pub trait Tracker {
 }
 
 impl Tracker for ThesisTracker {
-    fn decide(
-        &mut self,
-        det: &BeadDetection,
-        _: &beadtrack_core::Frame<u8>,
-        width: usize,
-        height: usize,
-        pose: Pose,
-    ) -> Decision {
+    fn decide(&mut self, det: &BeadDetection, _: &StageImages, width: usize, height: usize, pose: Pose) -> Decision {
         self.step(det, width, height, pose)
     }
 }
 
-impl Tracker for CentreTracker {
-    fn needs_mask(&self) -> bool {
+impl Tracker for BeadTracker {
+    fn needs_stages(&self) -> bool {
         true
     }
     fn decide(
         &mut self,
         det: &BeadDetection,
-        mask: &beadtrack_core::Frame<u8>,
+        stages: &StageImages,
         width: usize,
         height: usize,
         pose: Pose,
     ) -> Decision {
-        self.step(det, mask, width, height, pose)
+        self.step(det, stages, width, height, pose)
     }
 }
 
@@ -116,12 +110,12 @@ pub fn run_loop<S: FrameSource, R: RobotLink>(
             Ok(f) => f,
             Err(message) => return end(StopReason::FrameError { message }, index),
         };
-        let found = if tracker.needs_mask() { detector.detect_with_stages(&frame) } else { detector.detect(&frame) };
+        let found = if tracker.needs_stages() { detector.detect_with_stages(&frame) } else { detector.detect(&frame) };
         let detection = match found {
             Ok(d) => d,
             Err(e) => return end(StopReason::FrameError { message: e.to_string() }, index),
         };
-        let decision = tracker.decide(&detection, &detector.stage_images().morph, frame.width(), frame.height(), pose);
+        let decision = tracker.decide(&detection, detector.stage_images(), frame.width(), frame.height(), pose);
         let step = Step { index, pose, width: frame.width(), height: frame.height(), detection, decision };
         if let Err(message) = record(&step, &frame) {
             return end(StopReason::FrameError { message: format!("recording: {message}") }, index + 1);
@@ -130,7 +124,7 @@ pub fn run_loop<S: FrameSource, R: RobotLink>(
         if let Some(stop) = step.decision.stop {
             return end(stop, index);
         }
-        if step.decision.action == "move"
+        if (step.decision.action == "move" || step.decision.action == "search")
             && let Err(e) = robot.send_move(step.decision.command)
         {
             return end(StopReason::RobotRefused { message: e.to_string() }, index);

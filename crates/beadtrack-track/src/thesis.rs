@@ -101,6 +101,11 @@ pub enum StopReason {
         /// Travelled so far (mm).
         travelled_mm: f64,
     },
+    /// The bead's end was seen and reached.
+    BeadEnd {
+        /// Where the bead ends (workobject mm).
+        end_mm: [f64; 2],
+    },
     /// `max_images` frames were taken.
     MaxImages,
     /// `max_misses` frames in a row had no bead.
@@ -124,6 +129,7 @@ impl std::fmt::Display for StopReason {
         match self {
             StopReason::SmallIncrement { increment_mm } => write!(f, "small increment ({increment_mm:.2} mm)"),
             StopReason::LengthBudget { travelled_mm } => write!(f, "length budget ({travelled_mm:.1} mm)"),
+            StopReason::BeadEnd { end_mm } => write!(f, "end of the bead at ({:.1}, {:.1}) mm", end_mm[0], end_mm[1]),
             StopReason::MaxImages => f.write_str("maximum number of images"),
             StopReason::NoBead => f.write_str("no bead"),
             StopReason::RobotRefused { message } => write!(f, "robot refused a move: {message}"),
@@ -139,6 +145,7 @@ impl StopReason {
         match self {
             StopReason::SmallIncrement { .. } => "small_increment",
             StopReason::LengthBudget { .. } => "length_budget",
+            StopReason::BeadEnd { .. } => "bead_end",
             StopReason::MaxImages => "max_images",
             StopReason::NoBead => "no_bead",
             StopReason::RobotRefused { .. } => "robot_refused",
@@ -185,6 +192,9 @@ pub struct Decision {
     /// Where the bead ends (workobject mm), once seen.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub end_estimate_mm: Option<[f64; 2]>,
+    /// The filtered bead state after this frame; `beadtrack` tracker only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state: Option<crate::bead::TrackState>,
 }
 
 impl Decision {
@@ -205,6 +215,7 @@ impl Decision {
             rejected: Vec::new(),
             confidence: None,
             end_estimate_mm: None,
+            state: None,
         }
     }
 

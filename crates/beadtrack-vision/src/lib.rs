@@ -15,6 +15,8 @@
 //! | convex hull | [`hull`] | 4.2.2 |
 //! | second-moment orientation | [`moments`] | 4.2.2 |
 //! | minimum-area rectangle, vertex order | [`rect`] | 4.2.2 |
+//! | bead centreline (beyond the thesis) | [`centerline`] | issue #5 |
+//! | ridge or step across the bead (beyond the thesis) | [`profile`] | issue #5 |
 //!
 //! [`Detector`] chains them in the `straight` (4.1) or `general` (4.2) mode,
 //! configured by a [`DetectConfig`].
@@ -50,6 +52,7 @@ pub mod moments;
 pub mod morphology;
 pub mod otsu;
 mod pipeline;
+pub mod profile;
 pub mod rect;
 pub mod stretch;
 

@@ -1,0 +1,1020 @@
+//! beadtrack's own tracker (`--tracker beadtrack`, issue #5): it follows the
+//! bead's axis through curves, ignores plate edges and scratches, crosses
+//! shadows and gaps, and stops at the bead's end.
+//!
+//! Where the thesis (sections 4.2.2 to 4.2.4) fits one rectangle to all
+//! edges of one frame, here every frame is read *across* the bead, along the
+//! axis the [`filter`](crate::filter) predicts:
+//!
+//! 1. **Predict.** The filter's arc slides to the camera's foot point.
+//! 2. **Measure.** Every `slice_px` along the predicted axis a grey-level
+//!    profile is taken across it, over the predicted search region (its
+//!    half-width is `window_mm` plus three standard deviations of the
+//!    prediction). Each profile is read by [`beadtrack_vision::profile`]: a
+//!    ridge is a bead, a single step is a plate edge or a shadow border and
+//!    is never followed. Ridges of the wrong width or too little contrast
+//!    (against priors learned on the first frames) are rejected. When a
+//!    profile holds several ridges, `policy` picks one.
+//! 3. **Fit.** An arc is fitted to the samples with outlier rejection
+//!    ([`fit_arc`]); a fit whose lateral position disagrees with the
+//!    prediction by more than `jump_sigma` standard deviations is a jump
+//!    and is rejected (for at most `max_rejected_frames` frames in a row).
+//! 4. **Update** the filter, and aim at the point `lookahead_fraction` of the
+//!    image ahead on the filtered axis, never beyond what was seen.
+//! 5. **End.** When the view reaches `end_confirm_mm` past the last bead
+//!    sample without a ridge, the bead ends in view: its end is the tip
+//!    (half-height crossing along the axis) less `end_inset_widths` bead
+//!    widths, the centre of the end crater. The camera goes there and stops.
+//! 6. **Lost.** Without a bead the camera searches: it coasts along the
+//!    predicted axis up to `max_coast_mm`, then visits a square spiral of
+//!    `search_step_mm` rings around the last good point up to
+//!    `search_radius_mm`, then returns there and stops.
+//!
+//! The first frame, and every search frame the prediction does not explain,
+//! is read from the bead mask (Otsu plus morphology, thesis 4.1.3 to 4.1.4,
+//! flattened with `flatten_radius_px` against shadows) by
+//! [`beadtrack_vision::centerline`], and confirmed by profiles.
+
+use beadtrack_core::{BeadDetection, Frame, Move, Point2, Pose};
+use beadtrack_vision::StageImages;
+use beadtrack_vision::centerline::{CenterlineScratch, centerline};
+use beadtrack_vision::profile::{FeatureKind, ProfileScratch, features, sample_line};
+use serde::{Deserialize, Serialize};
+
+use crate::calibration::Calibration;
+use crate::filter::{Arc, BeadFilter, FilterConfig, fit_arc};
+use crate::thesis::{Decision, StopReason};
+
+/// Which bead to follow when a profile crosses several.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BeadPolicy {
+    /// The one nearest the prediction (the history).
+    #[default]
+    History,
+    /// The middle between the outermost two (the thesis's sequence 4 behaviour).
+    Midline,
+    /// The leftmost, seen along the direction of travel.
+    Left,
+    /// The rightmost, seen along the direction of travel.
+    Right,
+}
+
+/// Parameters of the beadtrack tracker. Nothing here depends on the plate:
+/// the bead's width and contrast are learned on the first frames.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BeadConfig {
+    /// Spacing of the profiles along the bead (px).
+    pub slice_px: f64,
+    /// Look-ahead as a fraction of the shorter image side.
+    pub lookahead_fraction: f64,
+    /// Half-width of the search region about the predicted axis (mm), beyond
+    /// three standard deviations of the prediction.
+    pub window_mm: f64,
+    /// The same for the midline, left and right policies, which must see
+    /// both beads (mm).
+    pub multi_window_mm: f64,
+    /// Which bead to follow when there are several.
+    pub policy: BeadPolicy,
+    /// Ridges wider than this × the learned width, or narrower than its inverse, are rejected.
+    pub width_tolerance: f64,
+    /// Ridges weaker than this (grey levels of the median image) are ignored.
+    pub min_contrast: f64,
+    /// Ridges weaker than this fraction of the learned contrast are rejected.
+    pub contrast_fraction: f64,
+    /// Rate at which the learned width and contrast follow each frame (0..1).
+    pub learn_rate: f64,
+    /// A frame needs this many bead samples.
+    pub min_samples: usize,
+    /// The curvature is fitted only over samples spanning this length (mm).
+    pub curvature_span_mm: f64,
+    /// A fit this many standard deviations off the prediction is a jump.
+    pub jump_sigma: f64,
+    /// ... and only if it is also this far off (mm).
+    pub jump_floor_mm: f64,
+    /// Jumps rejected in a row before the measurement is taken anyway.
+    pub max_rejected_frames: usize,
+    /// The view must reach this far past the last bead sample for an end (mm).
+    pub end_confirm_mm: f64,
+    /// Profiles closer than this to the image border do not count (px).
+    pub end_margin_px: f64,
+    /// The bead's end lies this many bead widths inside its visible tip.
+    pub end_inset_widths: f64,
+    /// Step of the lost-bead search (mm); 0 = a third of the shorter image side.
+    pub search_step_mm: f64,
+    /// Distance the camera may coast along the predicted axis without a bead (mm).
+    pub max_coast_mm: f64,
+    /// Radius of the spiral search around the last good point (mm); 0 = no spiral.
+    pub search_radius_mm: f64,
+    /// At an end seen in view, look this far past it for more bead before
+    /// stopping (a gap longer than the view); 0 = stop at once (mm).
+    pub end_probe_mm: f64,
+    /// Stop when a move is shorter than this and the end is in view (mm).
+    pub min_increment_mm: f64,
+    /// Stop after this many images.
+    pub max_images: usize,
+    /// Background flattening of the bead mask used to acquire the bead (px);
+    /// it replaces `detect.otsu.flatten_radius_px` for this tracker. 0 = off.
+    pub flatten_radius_px: usize,
+    /// Noise levels of the filter.
+    pub filter: FilterConfig,
+}
+
+impl Default for BeadConfig {
+    fn default() -> Self {
+        BeadConfig {
+            slice_px: 4.0,
+            lookahead_fraction: 0.3,
+            window_mm: 2.0,
+            multi_window_mm: 12.0,
+            policy: BeadPolicy::History,
+            width_tolerance: 1.8,
+            min_contrast: 6.0,
+            contrast_fraction: 0.25,
+            learn_rate: 0.2,
+            min_samples: 5,
+            curvature_span_mm: 8.0,
+            jump_sigma: 5.0,
+            jump_floor_mm: 1.0,
+            max_rejected_frames: 3,
+            end_confirm_mm: 3.0,
+            end_margin_px: 4.0,
+            end_inset_widths: 0.5,
+            search_step_mm: 0.0,
+            max_coast_mm: 16.0,
+            search_radius_mm: 16.0,
+            end_probe_mm: 0.0,
+            min_increment_mm: 0.5,
+            max_images: 400,
+            flatten_radius_px: 40,
+            filter: FilterConfig::default(),
+        }
+    }
+}
+
+impl BeadConfig {
+    /// Checks every value; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("slice_px", self.slice_px),
+            ("lookahead_fraction", self.lookahead_fraction),
+            ("window_mm", self.window_mm),
+            ("multi_window_mm", self.multi_window_mm),
+            ("jump_sigma", self.jump_sigma),
+            ("end_confirm_mm", self.end_confirm_mm),
+            ("filter.sample_sigma_mm", self.filter.sample_sigma_mm),
+        ];
+        for (k, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("beadtrack.{k} must be a positive number, got {v}"));
+            }
+        }
+        let nonneg = [
+            ("min_contrast", self.min_contrast),
+            ("contrast_fraction", self.contrast_fraction),
+            ("curvature_span_mm", self.curvature_span_mm),
+            ("jump_floor_mm", self.jump_floor_mm),
+            ("end_margin_px", self.end_margin_px),
+            ("end_inset_widths", self.end_inset_widths),
+            ("search_step_mm", self.search_step_mm),
+            ("max_coast_mm", self.max_coast_mm),
+            ("search_radius_mm", self.search_radius_mm),
+            ("end_probe_mm", self.end_probe_mm),
+            ("min_increment_mm", self.min_increment_mm),
+            ("filter.curvature_noise", self.filter.curvature_noise),
+            ("filter.pose_noise_mm", self.filter.pose_noise_mm),
+        ];
+        for (k, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("beadtrack.{k} must be a number ≥ 0, got {v}"));
+            }
+        }
+        if !(self.width_tolerance.is_finite() && self.width_tolerance >= 1.0) {
+            return Err(format!("beadtrack.width_tolerance must be ≥ 1, got {}", self.width_tolerance));
+        }
+        if !(self.learn_rate.is_finite() && (0.0..=1.0).contains(&self.learn_rate)) {
+            return Err(format!("beadtrack.learn_rate must be in 0..1, got {}", self.learn_rate));
+        }
+        if self.min_samples < 3 {
+            return Err(format!("beadtrack.min_samples must be at least 3, got {}", self.min_samples));
+        }
+        if self.max_images == 0 {
+            return Err("beadtrack.max_images must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// The tracker's state after a frame, for the run log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackState {
+    /// `"track"` or `"search"`.
+    pub mode: String,
+    /// Heading of the bead at the camera (degrees, workobject).
+    pub heading_deg: f64,
+    /// Curvature (1/mm, positive turning left).
+    pub curvature_per_mm: f64,
+    /// Standard deviation of the bead's lateral position at the camera (mm).
+    pub lateral_sigma_mm: f64,
+    /// The learned bead width (mm).
+    pub width_mm: f64,
+    /// The learned ridge contrast (grey levels).
+    pub contrast: f64,
+}
+
+/// One bead sample of a frame.
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    mm: [f64; 2],
+    px: Point2,
+    width_mm: f64,
+    contrast: f64,
+    top: f64,
+    base: f64,
+}
+
+/// One frame read across the predicted axis.
+#[derive(Debug, Default)]
+struct Reading {
+    samples: Vec<Sample>,
+    /// Profiles taken inside the image.
+    profiles: usize,
+    /// The farthest profile inside the image, ahead (workobject mm).
+    view_end_mm: Option<[f64; 2]>,
+    width_rejected: usize,
+    contrast_rejected: usize,
+    steps: usize,
+    /// Ridge count per profile was above 1 somewhere.
+    several: usize,
+}
+
+#[derive(Debug, Clone)]
+struct Search {
+    waypoints: Vec<[f64; 2]>,
+    next: usize,
+    last_good: [f64; 2],
+    /// The farthest bead seen: only bead beyond it is a way on.
+    frontier: [f64; 2],
+    /// A probe past an end seen in view: the search gives up at the end.
+    at_end: bool,
+}
+
+/// The geometry of one frame: workobject mm ↔ pixels of the median image.
+struct View<'a> {
+    calib: &'a Calibration,
+    pose: Pose,
+    centre: Point2,
+    roi: Point2,
+    w: f64,
+    h: f64,
+}
+
+impl View<'_> {
+    fn to_px(&self, p: [f64; 2]) -> Point2 {
+        let o = self.calib.workobject_to_image(p[0] - self.pose.x_mm, p[1] - self.pose.y_mm, self.pose.theta_deg);
+        self.centre.add(Point2::new(o[0], o[1]))
+    }
+    fn to_mm(&self, p: Point2) -> [f64; 2] {
+        let o = self.calib.image_to_workobject(p.x - self.centre.x, p.y - self.centre.y, self.pose.theta_deg);
+        [self.pose.x_mm + o[0], self.pose.y_mm + o[1]]
+    }
+    fn dir_px(&self, d: [f64; 2]) -> Point2 {
+        let o = self.calib.workobject_to_image(d[0], d[1], self.pose.theta_deg);
+        let n = o[0].hypot(o[1]).max(1e-12);
+        Point2::new(o[0] / n, o[1] / n)
+    }
+    fn border(&self, p: Point2) -> f64 {
+        p.x.min(p.y).min(self.w - 1.0 - p.x).min(self.h - 1.0 - p.y)
+    }
+}
+
+/// The beadtrack tracker.
+#[derive(Debug, Clone)]
+pub struct BeadTracker {
+    cfg: BeadConfig,
+    calib: Calibration,
+    centerline: CenterlineScratch,
+    profile: ProfileScratch,
+    line: Vec<f32>,
+    images: usize,
+    travelled_mm: f64,
+    filter: Option<BeadFilter>,
+    width_mm: f64,
+    contrast: f64,
+    rejected_in_row: usize,
+    search: Option<Search>,
+    last_good: Option<[f64; 2]>,
+    /// The farthest bead sample of the last good frame.
+    frontier: Option<[f64; 2]>,
+    /// Where the bead was last lost: losing it there again ends the search.
+    lost_at: Option<[f64; 2]>,
+    /// Moves sent that the reported pose does not show yet (a lagging robot).
+    pending: std::collections::VecDeque<[f64; 2]>,
+    last_pose: Option<[f64; 2]>,
+    /// Where the camera will be once the pending moves land.
+    expected: [f64; 2],
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+impl BeadTracker {
+    /// A tracker; the calibration must be valid.
+    pub fn new(cfg: BeadConfig, calib: Calibration) -> BeadTracker {
+        BeadTracker {
+            cfg,
+            calib,
+            centerline: CenterlineScratch::default(),
+            profile: ProfileScratch::default(),
+            line: Vec::new(),
+            images: 0,
+            travelled_mm: 0.0,
+            filter: None,
+            width_mm: f64::NAN,
+            contrast: f64::NAN,
+            rejected_in_row: 0,
+            search: None,
+            last_good: None,
+            lost_at: None,
+            frontier: None,
+            pending: std::collections::VecDeque::new(),
+            last_pose: None,
+            expected: [0.0, 0.0],
+        }
+    }
+
+    fn window_mm(&self) -> f64 {
+        match self.cfg.policy {
+            BeadPolicy::History => self.cfg.window_mm,
+            _ => self.cfg.multi_window_mm.max(self.cfg.window_mm),
+        }
+    }
+
+    /// Reads the frame across `arc`, with a search region `window_mm` wide
+    /// beyond three standard deviations of `filter` (when given).
+    fn read(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        filter: Option<&BeadFilter>,
+        window_mm: f64,
+    ) -> Reading {
+        let m = self.calib.mm_per_px;
+        let slice_mm = self.cfg.slice_px * m;
+        let width_px = self.width_mm / m;
+        let tol = self.cfg.width_tolerance;
+        let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
+        let reach = (view.w.hypot(view.h) * m) * 0.75;
+        let mut r = Reading::default();
+        let n_slices = (reach / slice_mm).ceil() as i64;
+        for k in -n_slices..=n_slices {
+            let s = k as f64 * slice_mm;
+            let p = arc.point_at(s);
+            let px = view.to_px(p);
+            if view.border(px) < self.cfg.end_margin_px {
+                continue;
+            }
+            r.profiles += 1;
+            r.view_end_mm = Some(p);
+            let normal = arc.normal_at(s);
+            let npx = view.dir_px(normal);
+            let sigma = filter.map(|f| f.lateral_sigma_at(s)).unwrap_or(0.0);
+            let half_mm = (window_mm + 3.0 * sigma).min(0.5 * view.w.min(view.h) * m);
+            let n = ((half_mm / m) + 1.5 * width_px + 4.0).ceil() as usize;
+            sample_line(img, px.sub(view.roi), npx, n, 1.0, &mut self.line);
+            let found = features(&self.line, width_px, self.cfg.min_contrast, &mut self.profile);
+            let mut ridges: Vec<(f64, f64, f64, f64, f64)> = Vec::new();
+            for f in &found {
+                let off_mm = (f.position - n as f64) * m;
+                if off_mm.abs() > half_mm {
+                    continue;
+                }
+                match f.kind {
+                    FeatureKind::Step => r.steps += 1,
+                    FeatureKind::Ridge => {
+                        let wmm = f.width * m;
+                        if !(wmm <= self.width_mm * tol && wmm >= self.width_mm / tol) {
+                            r.width_rejected += 1;
+                        } else if f.contrast < min_contrast {
+                            r.contrast_rejected += 1;
+                        } else {
+                            ridges.push((off_mm, wmm, f.contrast, f.top, f.base));
+                        }
+                    }
+                }
+            }
+            if ridges.len() > 1 {
+                r.several += 1;
+            }
+            // Offsets are along the image normal, which is the arc's left normal.
+            let chosen = match self.cfg.policy {
+                BeadPolicy::History => ridges.iter().copied().min_by(|a, b| a.0.abs().total_cmp(&b.0.abs())),
+                BeadPolicy::Left => ridges.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)),
+                BeadPolicy::Right => ridges.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0)),
+                BeadPolicy::Midline => {
+                    let lo = ridges.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
+                    let hi = ridges.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0));
+                    lo.zip(hi).map(|(a, b)| (0.5 * (a.0 + b.0), 0.5 * (a.1 + b.1), a.2.min(b.2), a.3, a.4))
+                }
+            };
+            if let Some((off, wmm, contrast, top, base)) = chosen {
+                let mm = [p[0] + off * normal[0], p[1] + off * normal[1]];
+                r.samples.push(Sample { mm, px: view.to_px(mm), width_mm: wmm, contrast, top, base });
+            }
+        }
+        r
+    }
+
+    /// Finds the bead without a prediction: the mask's centreline, confirmed
+    /// by profiles. `prefer` is a heading to keep (a search), else the bead's
+    /// end nearest the border is ahead (the first frame).
+    fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>) -> Option<(Arc, Reading)> {
+        let line = centerline(&stages.morph, self.cfg.slice_px, 2.0, 2.0, &mut self.centerline);
+        if line.samples.len() < self.cfg.min_samples {
+            return None;
+        }
+        let pts: Vec<(Point2, [f64; 2])> =
+            line.samples.iter().map(|s| (s.point.add(view.roi), view.to_mm(s.point.add(view.roi)))).collect();
+        let mask_width = median(line.samples.iter().map(|s| s.width_px * self.calib.mm_per_px).collect());
+        let (a, b) = (pts[0], pts[pts.len() - 1]);
+        let mut heading = (b.1[1] - a.1[1]).atan2(b.1[0] - a.1[0]);
+        match prefer {
+            Some(h) => {
+                if (heading - h).cos() < 0.0 {
+                    heading += std::f64::consts::PI;
+                }
+            }
+            None => {
+                if view.border(a.0) < view.border(b.0) {
+                    heading += std::f64::consts::PI;
+                }
+            }
+        }
+        let here = [view.pose.x_mm, view.pose.y_mm];
+        let nearest = pts
+            .iter()
+            .min_by(|p, q| {
+                let d = |x: [f64; 2]| (x[0] - here[0]).hypot(x[1] - here[1]);
+                d(p.1).total_cmp(&d(q.1))
+            })
+            .map(|p| p.1)?;
+        let reference = Arc { origin_mm: nearest, heading_rad: heading, curvature_per_mm: 0.0 };
+        let mm: Vec<[f64; 2]> = pts.iter().map(|p| p.1).collect();
+        let fit = fit_arc(&reference, &mm, 0.0, self.cfg.filter.sample_sigma_mm, self.cfg.curvature_span_mm)?;
+        let arc = fitted(&reference, &fit.state);
+        let (s0, _) = arc.locate(here);
+        let arc = Arc { origin_mm: arc.point_at(s0), heading_rad: arc.heading_at(s0), ..arc };
+        // The mask's width is the prior until profiles measure it.
+        let learned = (self.width_mm, self.contrast);
+        if !self.width_mm.is_finite() {
+            self.width_mm = mask_width;
+            self.contrast = 0.0;
+        }
+        let reading = self.read(&stages.median, view, &arc, None, 1.5 * self.width_mm.max(mask_width));
+        if reading.samples.len() < self.cfg.min_samples {
+            (self.width_mm, self.contrast) = learned;
+            return None;
+        }
+        if !learned.0.is_finite() {
+            self.width_mm = median(reading.samples.iter().map(|s| s.width_mm).collect());
+            self.contrast = median(reading.samples.iter().map(|s| s.contrast).collect());
+        }
+        Some((arc, reading))
+    }
+
+    fn stop(&self, mut d: Decision, reason: StopReason) -> Decision {
+        d.action = "stop".into();
+        d.stop = Some(reason);
+        d.command = Move::default();
+        d.travelled_mm = self.travelled_mm;
+        d
+    }
+
+    fn state(&self, mode: &str, view: &View) -> Option<TrackState> {
+        let f = self.filter.as_ref()?;
+        let (s, _) = f.arc.locate([view.pose.x_mm, view.pose.y_mm]);
+        Some(TrackState {
+            mode: mode.into(),
+            heading_deg: f.arc.heading_at(s).to_degrees(),
+            curvature_per_mm: f.arc.curvature_per_mm,
+            lateral_sigma_mm: f.lateral_sigma_at(s),
+            width_mm: self.width_mm,
+            contrast: self.contrast,
+        })
+    }
+
+    /// Accounts for the moves the reported pose shows since the last frame:
+    /// a robot that lags carries out a move some frames after it is sent,
+    /// and the next move must start where the pending ones end.
+    fn settle(&mut self, here: [f64; 2]) {
+        if let Some(last) = self.last_pose {
+            let mut delta = [here[0] - last[0], here[1] - last[1]];
+            while let Some(&m) = self.pending.front() {
+                let (dx, dy) = (delta[0] - m[0], delta[1] - m[1]);
+                let moved = delta[0].hypot(delta[1]);
+                if moved < 1e-9 {
+                    break;
+                }
+                // The oldest move has landed if the pose moved by about it.
+                if dx.hypot(dy) > (0.25 * m[0].hypot(m[1])).max(0.5) && dx.hypot(dy) >= moved {
+                    break;
+                }
+                self.pending.pop_front();
+                delta = [dx, dy];
+            }
+        }
+        self.last_pose = Some(here);
+        let sum = self.pending.iter().fold([0.0, 0.0], |a, m| [a[0] + m[0], a[1] + m[1]]);
+        self.expected = [here[0] + sum[0], here[1] + sum[1]];
+    }
+
+    fn go(&mut self, mut d: Decision, view: &View, to: [f64; 2]) -> Decision {
+        let mv = [to[0] - self.expected[0], to[1] - self.expected[1]];
+        self.pending.push_back(mv);
+        d.increment_mm = mv[0].hypot(mv[1]);
+        self.travelled_mm += d.increment_mm;
+        d.travelled_mm = self.travelled_mm;
+        d.command = Move::new(mv[0], mv[1], 0.0);
+        let t = view.to_px(to);
+        d.target_px = Some(t);
+        d.offset_px = Some(t.sub(view.centre));
+        d
+    }
+
+    fn search_step(&self, view: &View) -> f64 {
+        if self.cfg.search_step_mm > 0.0 {
+            self.cfg.search_step_mm
+        } else {
+            view.w.min(view.h) * self.calib.mm_per_px / 3.0
+        }
+    }
+
+    /// No bead this frame: coast, spiral, return, stop.
+    fn lost(&mut self, mut d: Decision, view: &View, why: String) -> Decision {
+        d.rejected.push(why);
+        d.confidence = Some(0.0);
+        let here = [view.pose.x_mm, view.pose.y_mm];
+        let Some(filter) = self.filter.as_ref() else { return self.stop(d, StopReason::NoBead) };
+        if self.search.is_none() {
+            let step = self.search_step(view);
+            let last_good = self.last_good.unwrap_or(here);
+            // Lost again where it was lost before: what was found was not a way on.
+            if let Some(prev) = self.lost_at.replace(here)
+                && (prev[0] - here[0]).hypot(prev[1] - here[1]) < step
+            {
+                d.end_estimate_mm = Some(last_good);
+                d.rejected.push("lost again where the search began: the bead is lost".into());
+                return self.stop(d, StopReason::NoBead);
+            }
+            let mut waypoints = Vec::new();
+            let (s0, _) = filter.arc.locate(here);
+            let mut s = step;
+            while s <= self.cfg.max_coast_mm + 1e-9 {
+                waypoints.push(filter.arc.point_at(s0 + s));
+                s += step;
+            }
+            let (t, n) = {
+                let h = filter.arc.heading_at(filter.arc.locate(last_good).0);
+                ([h.cos(), h.sin()], [-h.sin(), h.cos()])
+            };
+            let mut r = step;
+            while r <= self.cfg.search_radius_mm + 1e-9 {
+                for (a, b) in [
+                    (1.0, 0.0),
+                    (1.0, 1.0),
+                    (0.0, 1.0),
+                    (-1.0, 1.0),
+                    (-1.0, 0.0),
+                    (-1.0, -1.0),
+                    (0.0, -1.0),
+                    (1.0, -1.0),
+                ] {
+                    waypoints
+                        .push([last_good[0] + r * (a * t[0] + b * n[0]), last_good[1] + r * (a * t[1] + b * n[1])]);
+                }
+                r += step;
+            }
+            waypoints.push(last_good);
+            let frontier = self.frontier.unwrap_or(last_good);
+            self.search = Some(Search { waypoints, next: 0, last_good, frontier, at_end: false });
+        }
+        d.state = self.state("search", view);
+        let search = self.search.as_mut().expect("set above");
+        if search.next >= search.waypoints.len() {
+            if search.at_end {
+                let end = search.last_good;
+                d.end_estimate_mm = Some(end);
+                d.rejected.push("nothing past the end: it is the end".into());
+                return self.stop(d, StopReason::BeadEnd { end_mm: end });
+            }
+            d.end_estimate_mm = Some(search.last_good);
+            d.rejected.push("search exhausted: the bead is lost".into());
+            return self.stop(d, StopReason::NoBead);
+        }
+        let to = search.waypoints[search.next];
+        search.next += 1;
+        d.action = "search".into();
+        self.go(d, view, to)
+    }
+
+    /// Decides on one frame of `width × height` pixels taken at `pose`.
+    pub fn step(
+        &mut self,
+        det: &BeadDetection,
+        stages: &StageImages,
+        width: usize,
+        height: usize,
+        pose: Pose,
+    ) -> Decision {
+        self.images += 1;
+        let mut d = Decision::with_action("move");
+        d.travelled_mm = self.travelled_mm;
+        if self.images > self.cfg.max_images {
+            return self.stop(d, StopReason::MaxImages);
+        }
+        let (w, h) = (width as f64, height as f64);
+        self.settle([pose.x_mm, pose.y_mm]);
+        let calib = self.calib.clone();
+        let view = View {
+            calib: &calib,
+            pose,
+            centre: Point2::new((w - 1.0) / 2.0, (h - 1.0) / 2.0),
+            roi: Point2::new(det.roi.x as f64, det.roi.y as f64),
+            w,
+            h,
+        };
+        if stages.median.width() != det.roi.width || stages.median.height() != det.roi.height || det.roi.width == 0 {
+            return self.lost(d, &view, "no image to read".into());
+        }
+        let here = [pose.x_mm, pose.y_mm];
+        let m = self.calib.mm_per_px;
+        // Predict, then read along the prediction; acquire when there is none
+        // or it finds nothing during a search.
+        let mut predicted = self.filter.clone();
+        if let Some(f) = predicted.as_mut() {
+            let (ds, _) = f.arc.locate(here);
+            f.advance(ds);
+        }
+        let mut reading = None;
+        let mut acquired = false;
+        if let Some(f) = predicted.as_ref() {
+            let arc = f.arc;
+            let r = self.read(&stages.median, &view, &arc, Some(f), self.window_mm());
+            if r.samples.len() >= self.cfg.min_samples {
+                reading = Some((arc, r));
+            } else {
+                d.rejected.push(format!(
+                    "{} bead samples along the prediction ({} of the wrong width, {} too faint, {} single steps: plate edge or shadow border)",
+                    r.samples.len(),
+                    r.width_rejected,
+                    r.contrast_rejected,
+                    r.steps
+                ));
+            }
+        }
+        if reading.is_none() && (self.filter.is_none() || self.search.is_some()) {
+            let prefer = self.filter.as_ref().map(|f| f.arc.heading_rad);
+            if let Some((arc, r)) = self.acquire(stages, &view, prefer) {
+                reading = Some((arc, r));
+                acquired = true;
+            }
+        }
+        let Some((arc, r)) = reading else {
+            if self.filter.is_none() {
+                d.rejected.push("no bead to acquire in the first frame".into());
+                return self.stop(d, StopReason::NoBead);
+            }
+            self.filter = predicted;
+            return self.lost(d, &view, "no bead".into());
+        };
+        if r.width_rejected > 0 {
+            d.rejected.push(format!(
+                "{} ridges of width outside {:.2}..{:.2} mm",
+                r.width_rejected,
+                self.width_mm / self.cfg.width_tolerance,
+                self.width_mm * self.cfg.width_tolerance
+            ));
+        }
+        if r.contrast_rejected > 0 {
+            d.rejected.push(format!(
+                "{} ridges fainter than {:.0} % of the bead's contrast",
+                r.contrast_rejected,
+                100.0 * self.cfg.contrast_fraction
+            ));
+        }
+        if r.steps > 0 {
+            d.rejected.push(format!("{} single steps (plate edge or shadow border), not followed", r.steps));
+        }
+        // Fit, with outliers out.
+        let pts: Vec<[f64; 2]> = r.samples.iter().map(|s| s.mm).collect();
+        let prior_k = arc.curvature_per_mm;
+        let Some(fit) = fit_arc(&arc, &pts, prior_k, self.cfg.filter.sample_sigma_mm, self.cfg.curvature_span_mm)
+        else {
+            self.filter = predicted;
+            return self.lost(d, &view, "no arc fits the samples".into());
+        };
+        let outliers = fit.inliers.iter().filter(|k| !**k).count();
+        if outliers > 0 {
+            d.rejected.push(format!("{outliers} samples off the fitted axis (outliers)"));
+        }
+        let samples: Vec<Sample> = r.samples.iter().zip(&fit.inliers).filter(|(_, k)| **k).map(|(s, _)| *s).collect();
+        if samples.len() < self.cfg.min_samples {
+            self.filter = predicted;
+            return self.lost(d, &view, format!("{} bead samples after outliers", samples.len()));
+        }
+        // Gate against the prediction.
+        let mut filter = match (predicted, acquired) {
+            (Some(f), false) => {
+                let inn = f.innovation(&fit);
+                let limit = (self.cfg.jump_sigma * inn.sigma_mm).max(self.cfg.jump_floor_mm);
+                if inn.lateral_mm.abs() > limit && self.rejected_in_row < self.cfg.max_rejected_frames {
+                    self.rejected_in_row += 1;
+                    self.filter = Some(f);
+                    return self.lost(
+                        d,
+                        &view,
+                        format!(
+                            "jump: the bead moved {:.2} mm from the prediction (limit {limit:.2} mm)",
+                            inn.lateral_mm
+                        ),
+                    );
+                }
+                let mut f = f;
+                f.update(&fit);
+                f
+            }
+            _ => {
+                // A new track: the fit is the state.
+                let mut f = BeadFilter::new(self.cfg.filter, arc, [1.0, 0.2, 0.05]);
+                f.update(&fit);
+                f
+            }
+        };
+        self.rejected_in_row = 0;
+        // During a search only bead beyond the farthest seen is a way on:
+        // the bead behind is the one that was lost.
+        if let Some(frontier) = self.search.as_ref().map(|s| s.frontier) {
+            let (s_front, _) = filter.arc.locate(frontier);
+            let beyond = samples.iter().any(|s| filter.arc.locate(s.mm).0 > s_front + self.cfg.end_confirm_mm);
+            if !beyond {
+                if !acquired {
+                    self.filter = Some(filter);
+                }
+                return self.lost(d, &view, "no bead beyond the farthest seen".into());
+            }
+        }
+        if self.search.take().is_some() {
+            d.rejected.push("bead recovered".into());
+        }
+        // Learn width and contrast.
+        let a = self.cfg.learn_rate;
+        self.width_mm += a * (median(samples.iter().map(|s| s.width_mm).collect()) - self.width_mm);
+        self.contrast += a * (median(samples.iter().map(|s| s.contrast).collect()) - self.contrast);
+        // The filtered arc about the camera.
+        let (s_here, _) = filter.arc.locate(here);
+        if s_here.abs() > 1e-9 {
+            filter.advance(s_here);
+        }
+        let arc = filter.arc;
+        let s_max = samples.iter().map(|s| arc.locate(s.mm).0).fold(f64::NEG_INFINITY, f64::max);
+        let view_end = r.view_end_mm.map(|p| arc.locate(p).0).unwrap_or(f64::NEG_INFINITY);
+        let end_in_view = view_end - s_max >= self.cfg.end_confirm_mm;
+        let lookahead = self.cfg.lookahead_fraction * w.min(h) * m;
+        let end_s = end_in_view.then(|| {
+            self.tip(&stages.median, &view, &arc, &samples, s_max) - self.cfg.end_inset_widths * self.width_mm
+        });
+        // Aim `lookahead` past the camera, never beyond what was seen, and
+        // never over a gap: across one, aim at its far side. At the end, go
+        // to it, even back. (A robot that lags L frames thus advances
+        // lookahead / (L + 1) per frame, and its aim stays on what was seen.)
+        let mut along: Vec<f64> = samples.iter().map(|s| arc.locate(s.mm).0).collect();
+        along.sort_by(f64::total_cmp);
+        let goal = match end_s {
+            Some(e) => lookahead.min(e),
+            None => {
+                let g = lookahead.min(s_max).max(0.0);
+                let near = along.iter().any(|&a| (a - g).abs() <= 1.5 * self.cfg.slice_px * m);
+                match along.iter().find(|&&a| a > g) {
+                    Some(&beyond) if !near => beyond,
+                    _ => g,
+                }
+            }
+        };
+        let target = arc.point_at(goal);
+        d.end_estimate_mm = end_s.map(|e| arc.point_at(e));
+        d.centerline_px = samples.iter().map(|s| s.px).collect();
+        d.first_image = self.filter.is_none();
+        let sigma = filter.lateral_sigma_at(goal);
+        let coverage = samples.len() as f64 / r.profiles.max(1) as f64;
+        d.confidence = Some((coverage.min(1.0) * self.width_mm / (self.width_mm + 4.0 * sigma)).clamp(0.0, 1.0));
+        self.frontier = Some(arc.point_at(s_max));
+        self.filter = Some(filter);
+        self.last_good = Some(here);
+        d.state = self.state("track", &view);
+        let mv = (target[0] - self.expected[0]).hypot(target[1] - self.expected[1]);
+        if mv < self.cfg.min_increment_mm && !d.first_image {
+            d.increment_mm = mv;
+            if !self.pending.is_empty() {
+                // A lagging robot has not arrived yet: wait for it.
+                d.action = "hold".into();
+                return d;
+            }
+            return match d.end_estimate_mm {
+                Some(e) if self.cfg.end_probe_mm > 0.0 => {
+                    // Probe past the end, then come back to it.
+                    let step = self.search_step(&view).min(self.cfg.end_probe_mm);
+                    let (s_end, _) = arc.locate(e);
+                    let mut waypoints = Vec::new();
+                    let mut k = step;
+                    while k <= self.cfg.end_probe_mm + 1e-9 {
+                        waypoints.push(arc.point_at(s_end + k));
+                        k += step;
+                    }
+                    waypoints.push(e);
+                    self.search = Some(Search { waypoints, next: 0, last_good: e, frontier: e, at_end: true });
+                    self.lost(d, &view, "end in view: probing past it".into())
+                }
+                Some(e) => self.stop(d, StopReason::BeadEnd { end_mm: e }),
+                None => self.stop(d, StopReason::SmallIncrement { increment_mm: mv }),
+            };
+        }
+        self.go(d, &view, target)
+    }
+
+    /// Arc length of the bead's tip: where the grey level along the axis
+    /// falls below half-way between the bead's top and the plate, past the
+    /// last sample.
+    fn tip(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, samples: &[Sample], s_max: f64) -> f64 {
+        let top = median(samples.iter().map(|s| s.top).collect());
+        let base = median(samples.iter().map(|s| s.base).collect());
+        let level = 0.5 * (top + base);
+        let m = self.calib.mm_per_px;
+        let step = 0.25 * m;
+        let mut s = s_max - self.width_mm;
+        let mut last: Option<(f64, f64)> = None;
+        while s < s_max + 3.0 * self.width_mm {
+            let p = view.to_px(arc.point_at(s)).sub(view.roi);
+            sample_line(img, p, Point2::new(1.0, 0.0), 0, 1.0, &mut self.line);
+            let v = f64::from(self.line[0]);
+            if !v.is_finite() {
+                break;
+            }
+            if let Some((s0, v0)) = last
+                && v0 >= level
+                && v < level
+            {
+                return s0 + (s - s0) * (v0 - level) / (v0 - v);
+            }
+            last = Some((s, v));
+            s += step;
+        }
+        s_max
+    }
+}
+
+/// `reference` shifted, turned and bent by a fit's state.
+fn fitted(reference: &Arc, x: &nalgebra::Vector3<f64>) -> Arc {
+    let n = reference.normal_at(0.0);
+    Arc {
+        origin_mm: [reference.origin_mm[0] + x[0] * n[0], reference.origin_mm[1] + x[0] * n[1]],
+        heading_rad: reference.heading_rad + x[1],
+        curvature_per_mm: x[2],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use beadtrack_core::{DetectionMode, NoBeadReason, Roi};
+
+    const W: usize = 320;
+    const H: usize = 256;
+    const MM: f64 = 0.1;
+
+    /// Stage images of a 3 mm bead along y = 50 mm from x = 0 to `end_x`
+    /// (none when `visible` is false), seen from `pose`.
+    fn frame(pose: Pose, end_x: f64, visible: bool) -> StageImages {
+        let mut median = Frame::filled(W, H, 90u8);
+        let mut morph = Frame::filled(W, H, 0u8);
+        for v in 0..H {
+            for u in 0..W {
+                let x = pose.x_mm + (u as f64 - (W as f64 - 1.0) / 2.0) * MM;
+                let y = pose.y_mm + (v as f64 - (H as f64 - 1.0) / 2.0) * MM;
+                let d = if x <= end_x { (y - 50.0).abs() } else { (x - end_x).hypot(y - 50.0) };
+                if visible && x >= 0.0 {
+                    let g = 90.0 + 120.0 / (1.0 + ((d - 1.5) / 0.15).exp());
+                    median.as_mut_slice()[v * W + u] = g as u8;
+                    if d <= 1.5 {
+                        morph.as_mut_slice()[v * W + u] = 255;
+                    }
+                }
+            }
+        }
+        StageImages { median, morph, ..StageImages::default() }
+    }
+
+    fn det() -> BeadDetection {
+        BeadDetection::not_found(DetectionMode::General, Roi::full(W, H), NoBeadReason::ConstantFrame)
+    }
+
+    fn drive(
+        t: &mut BeadTracker,
+        pose: &mut Pose,
+        end_x: f64,
+        visible: impl Fn(Pose) -> bool,
+        frames: usize,
+    ) -> Vec<Decision> {
+        let mut out = Vec::new();
+        for _ in 0..frames {
+            let d = t.step(&det(), &frame(*pose, end_x, visible(*pose)), W, H, *pose);
+            *pose = pose.moved(d.command);
+            let stop = d.stop.is_some();
+            out.push(d);
+            if stop {
+                break;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn follows_the_axis_and_stops_at_the_crater_centre() {
+        let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
+        let mut pose = Pose::new(10.0, 50.6, 0.0);
+        let ds = drive(&mut t, &mut pose, 60.0, |_| true, 40);
+        let last = ds.last().unwrap();
+        assert!(matches!(last.stop, Some(StopReason::BeadEnd { .. })), "{last:?}");
+        assert!((pose.y_mm - 50.0).abs() < 0.05, "on the axis: {pose:?}");
+        // The tip is at 61.5 (a round cap); the end of the axis at 60.
+        assert!((pose.x_mm - 60.0).abs() < 0.5, "at the end: {pose:?}");
+        assert!(ds.iter().all(|d| d.confidence.is_some() && d.state.is_some()));
+        assert!(
+            ds[1..].iter().all(|d| d.confidence.unwrap() > 0.5),
+            "{:?}",
+            ds.iter().map(|d| d.confidence).collect::<Vec<_>>()
+        );
+    }
+
+    #[test]
+    fn a_lost_bead_is_searched_for_within_bounds_then_given_up() {
+        let cfg = BeadConfig::default();
+        let mut t = BeadTracker::new(cfg.clone(), Calibration::with_scale(MM));
+        let mut pose = Pose::new(10.0, 50.6, 0.0);
+        // The bead vanishes from every frame once the camera passes x = 30 mm.
+        let ds = drive(&mut t, &mut pose, 200.0, |p| p.x_mm < 30.0, 80);
+        let last = ds.last().unwrap();
+        assert_eq!(last.stop, Some(StopReason::NoBead), "{last:?}");
+        let first_search = ds.iter().position(|d| d.action == "search").expect("searched");
+        let searches = ds.iter().filter(|d| d.action == "search").count();
+        // Steps of a third of 25.6 mm: coasting 16 mm is 1 move, a spiral of
+        // radius 16 mm is 1 ring of 8, then the return.
+        assert_eq!(searches, 1 + 8 + 1, "{searches}");
+        assert!(ds[first_search..].iter().all(|d| d.confidence == Some(0.0)));
+        // It comes back to where the bead was last seen.
+        assert!(pose.x_mm < 30.0 + 8.6 && (pose.y_mm - 50.0).abs() < 0.2, "{pose:?}");
+    }
+
+    #[test]
+    fn a_bead_found_again_during_the_search_is_followed() {
+        let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
+        let mut pose = Pose::new(10.0, 50.6, 0.0);
+        // A stretch from x = 30 to 40 mm where the camera sees nothing.
+        let visible = |p: Pose| !(30.0..40.0).contains(&p.x_mm);
+        let ds = drive(&mut t, &mut pose, 120.0, visible, 80);
+        assert!(ds.iter().any(|d| d.action == "search"));
+        assert!(ds.iter().any(|d| d.rejected.iter().any(|r| r == "bead recovered")), "recovered");
+        assert!(matches!(ds.last().unwrap().stop, Some(StopReason::BeadEnd { .. })));
+        assert!((pose.x_mm - 120.0).abs() < 0.5 && (pose.y_mm - 50.0).abs() < 0.05, "{pose:?}");
+    }
+
+    #[test]
+    fn bad_frames_give_no_bead_not_a_panic() {
+        let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
+        let d = t.step(&det(), &StageImages::default(), W, H, Pose::new(0.0, 0.0, 0.0));
+        assert_eq!(d.stop, Some(StopReason::NoBead));
+        let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
+        let black =
+            StageImages { median: Frame::filled(W, H, 0), morph: Frame::filled(W, H, 0), ..StageImages::default() };
+        assert_eq!(t.step(&det(), &black, W, H, Pose::new(0.0, 0.0, 0.0)).stop, Some(StopReason::NoBead));
+        let white =
+            StageImages { median: Frame::filled(W, H, 255), morph: Frame::filled(W, H, 255), ..StageImages::default() };
+        let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
+        assert_eq!(t.step(&det(), &white, W, H, Pose::new(0.0, 0.0, 0.0)).stop, Some(StopReason::NoBead));
+    }
+
+    #[test]
+    fn config_errors_name_the_key() {
+        let bad = BeadConfig { window_mm: f64::NAN, ..BeadConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("beadtrack.window_mm"));
+        let bad = BeadConfig { width_tolerance: 0.5, ..BeadConfig::default() };
+        assert!(bad.validate().unwrap_err().contains("width_tolerance"));
+        assert!(BeadConfig::default().validate().is_ok());
+    }
+}

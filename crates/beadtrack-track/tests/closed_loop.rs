@@ -1,0 +1,157 @@
+//! The beadtrack tracker in closed loop on simulated plates (issue #5):
+//! gaps, lost beads, plate edges and several beads. The simulator knows the
+//! truth; the tracker does not.
+
+use std::sync::atomic::AtomicBool;
+
+use beadtrack_core::{AnyFrame, Pose, RobotLink};
+use beadtrack_sim::{Scenario, SimRobot, Simulator};
+use beadtrack_track::run::{FrameSource, Step, run_loop};
+use beadtrack_track::{BeadConfig, BeadPolicy, BeadTracker, Calibration, StopReason};
+use beadtrack_vision::{DetectConfig, Detector};
+
+struct Sim<'a>(&'a mut Simulator, u64);
+
+impl FrameSource for Sim<'_> {
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String> {
+        Ok(AnyFrame::U16(self.0.render(pose, self.1, index)))
+    }
+}
+
+/// A run's steps with the ground truth at each pose, and how it stopped.
+fn run(toml: &str, cfg: BeadConfig, seed: u64) -> (Vec<(Step, beadtrack_sim::GroundTruth)>, StopReason, Simulator) {
+    let sc = Scenario::from_toml(toml, "test").expect("scenario");
+    let mut sim = Simulator::new(sc.clone());
+    let start = sim.start_pose(seed);
+    let mut robot = SimRobot::new(&sc, start, seed);
+    // The shipped job config's detection section (crop off the lamp side).
+    let job: toml::Table = toml::from_str(include_str!("../../../configs/track.toml")).expect("configs/track.toml");
+    let mut detect: DetectConfig = job["detect"].clone().try_into().expect("[detect]");
+    detect.otsu.flatten_radius_px = cfg.flatten_radius_px;
+    let mut detector = Detector::new(detect).expect("detector");
+    let mut tracker = BeadTracker::new(cfg, Calibration::with_scale(sc.camera.mm_per_px));
+    let truth_sim = Simulator::new(sc);
+    let mut steps = Vec::new();
+    let outcome =
+        run_loop(&mut Sim(&mut sim, seed), &mut detector, &mut tracker, &mut robot, &AtomicBool::new(false), |s, _| {
+            steps.push((s.clone(), truth_sim.truth(s.pose)));
+            Ok(())
+        });
+    let _ = robot.current_pose();
+    (steps, outcome.stop, truth_sim)
+}
+
+const GAP: &str = r#"
+name = "gap"
+description = "test plate"
+[plate]
+width_mm = 200.0
+height_mm = 100.0
+[camera]
+width_px = 160
+height_px = 128
+[[beads]]
+path = { kind = "line", from = [20.0, 50.0], to = [80.0, 50.0] }
+width_mm = 3.0
+[[beads]]
+path = { kind = "line", from = [90.0, 50.0], to = [170.0, 52.0] }
+width_mm = 3.0
+[start]
+x_mm = 24.0
+y_mm = 50.4
+"#;
+
+#[test]
+fn a_10_mm_gap_longer_than_the_view_is_searched_across_and_the_bead_recovered() {
+    // The camera sees 16 x 12.8 mm: at the end of the first bead the second
+    // is out of view. With a probe past ends, the tracker goes on.
+    let cfg = BeadConfig { end_probe_mm: 12.0, ..BeadConfig::default() };
+    let (steps, stop, _) = run(GAP, cfg, 0);
+    let last = &steps.last().expect("steps").1;
+    assert!(matches!(stop, StopReason::BeadEnd { .. }), "{stop:?}");
+    assert_eq!(last.bead, 1, "ends on the second bead");
+    assert!(last.distance_to_end_mm < 2.0, "stops {:.2} mm from the end", last.distance_to_end_mm);
+    let recovered = steps.iter().any(|(s, _)| s.decision.rejected.iter().any(|r| r == "bead recovered"));
+    let probed = steps.iter().any(|(s, _)| s.decision.action == "search");
+    assert!(probed && recovered, "the log records the search and the recovery");
+    // Off the axis only where a search move took it (over the gap).
+    for w in steps.windows(2) {
+        let ((before, _), (s, t)) = (&w[0], &w[1]);
+        if t.offset_mm >= 1.5 {
+            assert_eq!(before.decision.action, "search", "frame {} is {:.2} mm off", s.index, t.offset_mm);
+        }
+    }
+}
+
+#[test]
+fn without_a_probe_the_end_of_the_first_bead_is_the_end() {
+    let (steps, stop, _) = run(GAP, BeadConfig::default(), 0);
+    let last = &steps.last().expect("steps").1;
+    let StopReason::BeadEnd { end_mm } = stop else { panic!("{stop:?}") };
+    assert_eq!(last.bead, 0);
+    assert!(last.distance_to_end_mm.abs() < 2.0, "stops {:.2} mm from the end", last.distance_to_end_mm);
+    assert!((end_mm[0] - 80.0).hypot(end_mm[1] - 50.0) < 1.0, "end estimate {end_mm:?}");
+}
+
+#[test]
+fn a_plate_edge_is_not_followed() {
+    // A bead that ends 4 mm before the plate edge, which it crosses at 10°:
+    // the edge fills the view near the end.
+    let toml = r#"
+name = "edge"
+description = "test plate"
+[plate]
+width_mm = 120.0
+height_mm = 100.0
+off_plate_counts = 2500.0
+[[beads]]
+path = { kind = "line", from = [20.0, 45.0], to = [116.0, 55.0] }
+width_mm = 3.0
+[start]
+x_mm = 24.0
+y_mm = 45.5
+"#;
+    for seed in 0..3 {
+        let (steps, stop, _) = run(toml, BeadConfig::default(), seed);
+        let last = &steps.last().expect("steps").1;
+        assert!(matches!(stop, StopReason::BeadEnd { .. }), "seed {seed}: {stop:?}");
+        assert!(last.distance_to_end_mm.abs() < 2.0, "seed {seed}: {:.2} mm from the end", last.distance_to_end_mm);
+        assert!(steps.iter().all(|(_, t)| t.offset_mm < 1.0), "seed {seed}: left the bead");
+        let steps_seen = steps.iter().any(|(s, _)| s.decision.rejected.iter().any(|r| r.contains("single steps")));
+        assert!(steps_seen, "seed {seed}: the edge is seen and rejected as a step");
+    }
+}
+
+const TWIN: &str = r#"
+name = "twin"
+description = "test plate"
+[plate]
+width_mm = 200.0
+height_mm = 100.0
+[[beads]]
+path = { kind = "line", from = [20.0, 46.0], to = [150.0, 46.0] }
+width_mm = 3.0
+[[beads]]
+path = { kind = "line", from = [20.0, 54.0], to = [150.0, 54.0] }
+width_mm = 3.0
+[start]
+x_mm = 24.0
+y_mm = 46.3
+"#;
+
+#[test]
+fn the_policy_chooses_among_parallel_beads() {
+    // Beads at y = 46 and 54 mm; the camera starts on the first. Left of
+    // travel along +x, in the workobject's right-handed frame, is +y.
+    let mean_y = |policy| {
+        let cfg = BeadConfig { policy, ..BeadConfig::default() };
+        let (steps, stop, _) = run(TWIN, cfg, 0);
+        assert!(matches!(stop, StopReason::BeadEnd { .. }), "{policy:?}: {stop:?}");
+        let tail: Vec<f64> = steps[steps.len() / 2..].iter().map(|(s, _)| s.pose.y_mm).collect();
+        tail.iter().sum::<f64>() / tail.len() as f64
+    };
+    assert!((mean_y(BeadPolicy::History) - 46.0).abs() < 0.3);
+    assert!((mean_y(BeadPolicy::Midline) - 50.0).abs() < 0.5);
+    assert!((mean_y(BeadPolicy::Left) - 54.0).abs() < 0.3);
+    assert!((mean_y(BeadPolicy::Right) - 46.0).abs() < 0.3);
+}

@@ -1,0 +1,288 @@
+//! Grey-level profiles across the bead, and what they show: a ridge (a bead),
+//! a single step (a plate edge, a shadow border) or nothing (issue #5, beyond
+//! thesis section 4.2.2, which takes any Otsu region as the bead).
+//!
+//! A bead seen across its axis is a ridge: brighter than the plate on *both*
+//! sides. A plate edge is a step: one level on one side, another level on the
+//! other. The ridge response at a point is `min(c - l, c - r)`, where `c` is
+//! the mean over a bead width and `l`, `r` the means of the flanks just
+//! beside it; a step scores zero on one side, so it never reads as a bead.
+
+use beadtrack_core::{Frame, Point2};
+
+/// What a profile shows at one place.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FeatureKind {
+    /// Brighter than both flanks: a bead.
+    Ridge,
+    /// One level on one side, another on the other: a plate edge or shadow border.
+    Step,
+}
+
+/// One feature of a profile.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProfileFeature {
+    /// Ridge or step.
+    pub kind: FeatureKind,
+    /// Position along the profile (samples from its first sample): a ridge's
+    /// middle between its half-height crossings, or a step's steepest point.
+    pub position: f64,
+    /// A ridge's width between its half-height crossings (samples); 0 for a step.
+    pub width: f64,
+    /// A ridge's response `min(c - l, c - r)`, or a step's height `|l - r|` (grey levels).
+    pub contrast: f64,
+    /// Level at the top of a ridge, or on the bright side of a step.
+    pub top: f64,
+    /// Mean level of the flanks of a ridge, or of the dark side of a step.
+    pub base: f64,
+}
+
+/// Samples `img` along the line `origin + k · step · dir`, `k = -n ..= n`,
+/// with bilinear interpolation; samples outside the image are NaN.
+pub fn sample_line(img: &Frame<u8>, origin: Point2, dir: Point2, n: usize, step: f64, out: &mut Vec<f32>) {
+    out.clear();
+    let (w, h) = (img.width(), img.height());
+    let px = img.as_slice();
+    for k in -(n as i64)..=(n as i64) {
+        let p = origin.add(dir.scale(k as f64 * step));
+        if !(p.x >= 0.0 && p.y >= 0.0 && p.x <= (w - 1) as f64 && p.y <= (h - 1) as f64) {
+            out.push(f32::NAN);
+            continue;
+        }
+        let (x0, y0) = (p.x.floor() as usize, p.y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
+        let at = |x: usize, y: usize| f32::from(px[y * w + x]);
+        let top = at(x0, y0) + fx * (at(x1, y0) - at(x0, y0));
+        let bottom = at(x0, y1) + fx * (at(x1, y1) - at(x0, y1));
+        out.push(top + fy * (bottom - top));
+    }
+}
+
+/// Reusable memory for [`features`].
+#[derive(Debug, Default, Clone)]
+pub struct ProfileScratch {
+    prefix: Vec<f64>,
+    nans: Vec<u32>,
+    response: Vec<f64>,
+}
+
+/// The ridges and the strongest step of `profile`, for a bead about
+/// `width` samples wide. A ridge must score at least `min_contrast`; a step
+/// is reported when its height is at least `min_contrast` and no ridge
+/// explains it. NaN samples (outside the image) are never part of a feature.
+pub fn features(profile: &[f32], width: f64, min_contrast: f64, scratch: &mut ProfileScratch) -> Vec<ProfileFeature> {
+    let n = profile.len();
+    let half = (0.5 * width).round().max(1.0) as usize;
+    let flank = half.max(3);
+    let mut out = Vec::new();
+    if n < 2 * (half + flank) + 1 || !min_contrast.is_finite() {
+        return out;
+    }
+    // Prefix sums, and of NaNs: a window that holds a NaN has a NaN mean.
+    let ProfileScratch { prefix, nans, response } = scratch;
+    prefix.clear();
+    prefix.push(0.0);
+    nans.clear();
+    nans.push(0);
+    for &v in profile {
+        let (last, bad) = (prefix[prefix.len() - 1], nans[nans.len() - 1]);
+        if v.is_finite() {
+            prefix.push(last + f64::from(v));
+            nans.push(bad);
+        } else {
+            prefix.push(last);
+            nans.push(bad + 1);
+        }
+    }
+    let mean = |a: usize, b: usize| if nans[b] > nans[a] { f64::NAN } else { (prefix[b] - prefix[a]) / (b - a) as f64 };
+    response.clear();
+    response.resize(n, f64::NAN);
+    let (mut best_step, mut best_step_at) = (0.0f64, None);
+    for (i, resp) in response.iter_mut().enumerate().take(n - half - flank).skip(half + flank) {
+        let c = mean(i - half, i + half + 1);
+        let l = mean(i - half - flank, i - half);
+        let r = mean(i + half + 1, i + half + 1 + flank);
+        if !(c.is_finite() && l.is_finite() && r.is_finite()) {
+            continue;
+        }
+        *resp = (c - l).min(c - r);
+        // A step: the two sides of i differ.
+        let sl = mean(i - half - flank, i);
+        let sr = mean(i + 1, i + half + flank + 1);
+        if (sl - sr).abs() > best_step {
+            best_step = (sl - sr).abs();
+            best_step_at = Some((i, sl, sr));
+        }
+    }
+    // Ridges: local maxima of the response, one per bead width.
+    let mut i = 0;
+    while i < n {
+        let r = response[i];
+        if r.is_nan() || r < min_contrast {
+            i += 1;
+            continue;
+        }
+        let lo = i.saturating_sub(half + 1);
+        let hi = (i + half + 2).min(n);
+        if response[lo..hi].iter().any(|&o| o > r) {
+            i += 1;
+            continue;
+        }
+        let top = profile[i.saturating_sub(half)..(i + half + 1).min(n)].iter().fold(f32::MIN, |a, &b| a.max(b));
+        let base_l = mean(i - half - flank, i - half);
+        let base_r = mean(i + half + 1, i + half + 1 + flank);
+        // Half-height crossings on each side, with linear interpolation.
+        let cross = |base: f64, dir: i64| -> Option<f64> {
+            let level = 0.5 * (f64::from(top) + base);
+            let mut k = i as i64;
+            loop {
+                let next = k + dir;
+                if next < 0 || next >= n as i64 || (next - i as i64).unsigned_abs() as usize > half + flank {
+                    return None;
+                }
+                let (a, b) = (f64::from(profile[k as usize]), f64::from(profile[next as usize]));
+                if !b.is_finite() {
+                    return None;
+                }
+                if b < level {
+                    let f = if a > b { (a - level) / (a - b) } else { 0.0 };
+                    return Some(k as f64 + dir as f64 * f);
+                }
+                k = next;
+            }
+        };
+        if let (Some(a), Some(b)) = (cross(base_l, -1), cross(base_r, 1)) {
+            out.push(ProfileFeature {
+                kind: FeatureKind::Ridge,
+                position: 0.5 * (a + b),
+                width: b - a,
+                contrast: r,
+                top: f64::from(top),
+                base: 0.5 * (base_l + base_r),
+            });
+        }
+        i = hi;
+    }
+    if let Some((at, sl, sr)) = best_step_at
+        && best_step >= min_contrast
+    {
+        // A ridge has two sides of different level only near its flanks; a
+        // step is one that no ridge sits on.
+        let explained = out.iter().any(|f| (f.position - at as f64).abs() <= f.width + flank as f64);
+        if !explained {
+            out.push(ProfileFeature {
+                kind: FeatureKind::Step,
+                position: at as f64 + 0.5,
+                width: 0.0,
+                contrast: best_step,
+                top: sl.max(sr),
+                base: sl.min(sr),
+            });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn profile(f: impl Fn(f64) -> f64) -> Vec<f32> {
+        (0..121).map(|i| f(i as f64) as f32).collect()
+    }
+
+    #[test]
+    fn a_ridge_is_a_bead_with_its_middle_and_width() {
+        // Plate at 80, a bead 20 samples wide at 200, centred at 63.5, soft edges.
+        let p = profile(|x| 80.0 + 120.0 / (1.0 + ((x - 63.5).abs() - 10.0).exp()));
+        let f = features(&p, 20.0, 20.0, &mut ProfileScratch::default());
+        assert_eq!(f.len(), 1, "{f:?}");
+        assert_eq!(f[0].kind, FeatureKind::Ridge);
+        assert!((f[0].position - 63.5).abs() < 0.2, "{f:?}");
+        assert!((f[0].width - 20.0).abs() < 0.6, "{f:?}");
+        assert!(f[0].contrast > 100.0);
+    }
+
+    #[test]
+    fn a_plate_edge_is_a_step_not_a_bead() {
+        // Plate at 150 up to sample 70, off-plate at 20 beyond: no ridge, whatever width is assumed.
+        let p = profile(|x| if x < 70.0 { 150.0 } else { 20.0 });
+        for width in [6.0, 20.0, 40.0] {
+            let f = features(&p, width, 20.0, &mut ProfileScratch::default());
+            assert_eq!(f.len(), 1, "width {width}: {f:?}");
+            assert_eq!(f[0].kind, FeatureKind::Step);
+            assert!((f[0].position - 70.0).abs() <= 1.0, "{f:?}");
+            assert!((f[0].contrast - 130.0).abs() < 1.0);
+        }
+        // And a step up (a bright zone beyond the edge) is a step too.
+        let p = profile(|x| if x < 50.0 { 60.0 } else { 220.0 });
+        let f = features(&p, 20.0, 20.0, &mut ProfileScratch::default());
+        assert!(f.iter().all(|f| f.kind == FeatureKind::Step) && f.len() == 1, "{f:?}");
+    }
+
+    #[test]
+    fn a_bead_beside_a_plate_edge_is_found_and_the_edge_is_not() {
+        // A bead at 40 (width 16), the plate ends at 90.
+        let p = profile(|x| {
+            if x >= 90.0 {
+                10.0
+            } else if (x - 40.0).abs() <= 8.0 {
+                210.0
+            } else {
+                120.0
+            }
+        });
+        let f = features(&p, 16.0, 20.0, &mut ProfileScratch::default());
+        let ridges: Vec<_> = f.iter().filter(|f| f.kind == FeatureKind::Ridge).collect();
+        assert_eq!(ridges.len(), 1, "{f:?}");
+        assert!((ridges[0].position - 40.0).abs() < 0.6, "{f:?}");
+        assert!(f.iter().any(|f| f.kind == FeatureKind::Step && (f.position - 90.0).abs() <= 1.0), "{f:?}");
+    }
+
+    #[test]
+    fn a_dark_groove_a_flat_plate_and_nan_give_no_bead() {
+        let groove = profile(|x| if (x - 60.0).abs() <= 8.0 { 40.0 } else { 120.0 });
+        assert!(
+            features(&groove, 16.0, 20.0, &mut ProfileScratch::default()).iter().all(|f| f.kind != FeatureKind::Ridge)
+        );
+        let flat = profile(|_| 120.0);
+        assert!(features(&flat, 16.0, 20.0, &mut ProfileScratch::default()).is_empty());
+        let nan = profile(|_| f64::NAN);
+        assert!(features(&nan, 16.0, 20.0, &mut ProfileScratch::default()).is_empty());
+        // A ridge beyond NaNs (outside the image) is still found.
+        let part = profile(|x| {
+            if x < 20.0 {
+                f64::NAN
+            } else if (x - 70.0).abs() <= 8.0 {
+                200.0
+            } else {
+                100.0
+            }
+        });
+        let f = features(&part, 16.0, 20.0, &mut ProfileScratch::default());
+        assert!(f.len() == 1 && (f[0].position - 70.0).abs() < 0.6, "{f:?}");
+        // Too short a profile for the width asked.
+        assert!(features(&[1.0, 2.0], 16.0, 20.0, &mut ProfileScratch::default()).is_empty());
+    }
+
+    #[test]
+    fn two_beads_give_two_ridges() {
+        let p = profile(|x| if (x - 30.0).abs() <= 6.0 || (x - 85.0).abs() <= 6.0 { 200.0 } else { 90.0 });
+        let f = features(&p, 12.0, 20.0, &mut ProfileScratch::default());
+        let pos: Vec<f64> = f.iter().filter(|f| f.kind == FeatureKind::Ridge).map(|f| f.position).collect();
+        assert_eq!(pos.len(), 2, "{f:?}");
+        assert!((pos[0] - 30.0).abs() < 0.6 && (pos[1] - 85.0).abs() < 0.6, "{pos:?}");
+    }
+
+    #[test]
+    fn sampling_interpolates_and_marks_outside_as_nan() {
+        let img = Frame::from_vec(4, 1, vec![0u8, 10, 20, 30]).unwrap();
+        let mut out = Vec::new();
+        sample_line(&img, Point2::new(1.5, 0.0), Point2::new(1.0, 0.0), 2, 1.0, &mut out);
+        assert_eq!(out.len(), 5);
+        assert!(out[0].is_nan());
+        assert_eq!(&out[1..4], &[5.0, 15.0, 25.0]);
+        assert!(out[4].is_nan());
+    }
+}
