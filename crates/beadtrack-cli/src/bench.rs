@@ -76,6 +76,70 @@ pub struct BenchArgs {
     /// cost); empty to skip.
     #[arg(long, value_delimiter = ',', default_value = "seq1a,seq2a,seq3,vga-640")]
     render: Vec<String>,
+    /// Built-in scenarios on whose frames the beadtrack tracker's cost is
+    /// timed beside the vision core's (the job config, configs/track.toml);
+    /// empty to skip.
+    #[arg(long, value_delimiter = ',', default_value = "seq1a,seq2a,seq3")]
+    tracking: Vec<String>,
+}
+
+/// Per-frame cost of tracking on a scenario's frames: the vision core alone
+/// (`general` detection, as the thesis tracker runs it) beside what the
+/// beadtrack tracker runs (detection, with every stage image when it asks,
+/// plus its step).
+/// The frames and poses come from one closed-loop beadtrack run; each pass
+/// replays them through a fresh tracker.
+fn time_tracking(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>> {
+    use crate::track::{JobConfig, TrackerArg, build_job, run_job};
+    let cfg = JobConfig::load(None)?;
+    let mut out = Vec::new();
+    for name in names.iter().filter(|n| !n.is_empty()) {
+        let sc = beadtrack_sim::library::get(name)?;
+        let mut job = build_job(sc, &cfg, 0, TrackerArg::Beadtrack)?;
+        let mut frames: Vec<(AnyFrame, beadtrack_core::Pose)> = Vec::new();
+        let cancel = std::sync::atomic::AtomicBool::new(false);
+        let _ = run_job(&mut job, &cancel, |step, frame, _| {
+            frames.push((frame.clone(), step.pose));
+            Ok(())
+        });
+        if frames.is_empty() {
+            bail!("{name}: the run took no frames");
+        }
+        let calibration = job.calibration.clone();
+        let mut core = Detector::new(TrackerArg::Thesis.detect_config(&cfg))?;
+        let mut full = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
+        let (mut t_core, mut t_bead, mut t_step) = (Vec::new(), Vec::new(), Vec::new());
+        let mut k = 0usize;
+        while t_core.len() < n {
+            let mut tracker = TrackerArg::Beadtrack.build(&cfg, calibration.clone());
+            for (frame, pose) in &frames {
+                let t = Instant::now();
+                let det = core.detect(frame)?;
+                let a = t.elapsed().as_secs_f64() * 1e3;
+                std::hint::black_box(det);
+                let t = Instant::now();
+                let det = if tracker.needs_stages() { full.detect_with_stages(frame)? } else { full.detect(frame)? };
+                let mid = t.elapsed().as_secs_f64() * 1e3;
+                let d = tracker.decide(&det, full.stage_images(), frame.width(), frame.height(), *pose);
+                let b = t.elapsed().as_secs_f64() * 1e3;
+                std::hint::black_box(d);
+                if k >= warmup && t_core.len() < n {
+                    t_core.push(a);
+                    t_bead.push(b);
+                    t_step.push(b - mid);
+                }
+                k += 1;
+            }
+        }
+        let (core_ms, bead_ms) = (median(&mut t_core), median(&mut t_bead));
+        out.push(json!({
+            "scenario": name, "width": frames[0].0.width(), "height": frames[0].0.height(), "frames": n,
+            "run_frames": frames.len(),
+            "vision_core_ms": core_ms, "beadtrack_total_ms": bead_ms, "beadtrack_step_ms": median(&mut t_step),
+            "ratio": bead_ms / core_ms,
+        }));
+    }
+    Ok(out)
 }
 
 /// Render time per frame of the simulator, per scenario at its start pose.
@@ -303,6 +367,10 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
         eprintln!("timing the simulator's rendering ({} frames per scenario)...", args.n.min(200));
     }
     let render = time_render(&args.render, args.n.min(200), args.warmup.min(10))?;
+    if !args.json && !args.tracking.is_empty() {
+        eprintln!("timing tracking on simulated runs ({} frames per scenario)...", args.n);
+    }
+    let tracking = time_tracking(&args.tracking, args.n, args.warmup)?;
     let python = find_python(&args);
     let script = find_script(&args);
     let opencv = match (args.opencv, &script) {
@@ -351,6 +419,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
         "opencv": opencv,
         "ratios": ratios,
         "render": render,
+        "tracking": tracking,
     });
     if args.json {
         println!("{report}");
@@ -392,6 +461,21 @@ fn print_table(report: &Value) {
             }
         }
         _ => println!("\n(OpenCV reference not run: needs python3 with opencv-python-headless and bench_opencv.py)"),
+    }
+    if let Some(rs) = report["tracking"].as_array().filter(|r| !r.is_empty()) {
+        println!("\ntracking, ms per frame (median; the vision core is general detection alone):");
+        println!("  {:<13} {:>9} {:>11} {:>13} {:>6}", "scenario", "size", "vision core", "beadtrack all", "ratio");
+        for r in rs {
+            println!(
+                "  {:<13} {:>9} {:>11.3} {:>13.3} {:>6.2}   (of which the tracker's step {:.3})",
+                r["scenario"].as_str().unwrap_or("?"),
+                format!("{}x{}", r["width"], r["height"]),
+                r["vision_core_ms"].as_f64().unwrap_or(f64::NAN),
+                r["beadtrack_total_ms"].as_f64().unwrap_or(f64::NAN),
+                r["ratio"].as_f64().unwrap_or(f64::NAN),
+                r["beadtrack_step_ms"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
     }
     if let Some(rs) = report["render"].as_array().filter(|r| !r.is_empty()) {
         println!("\nsimulator, ms per rendered frame (median / min):");

@@ -77,7 +77,7 @@ pub enum TrackerArg {
 impl TrackerArg {
     /// The detection config this tracker runs with: the job's, with the
     /// beadtrack tracker's own mask flattening.
-    fn detect_config(self, cfg: &JobConfig) -> DetectConfig {
+    pub(crate) fn detect_config(self, cfg: &JobConfig) -> DetectConfig {
         let mut detect = cfg.detect.clone();
         if self == TrackerArg::Beadtrack {
             detect.otsu.flatten_radius_px = cfg.beadtrack.flatten_radius_px;
@@ -85,7 +85,7 @@ impl TrackerArg {
         detect
     }
 
-    fn build(self, cfg: &JobConfig, calibration: Calibration) -> Box<dyn Tracker + Send> {
+    pub(crate) fn build(self, cfg: &JobConfig, calibration: Calibration) -> Box<dyn Tracker + Send> {
         match self {
             TrackerArg::Thesis => Box::new(ThesisTracker::new(cfg.tracker.clone(), calibration)),
             TrackerArg::Beadtrack => Box::new(BeadTracker::new(cfg.beadtrack.clone(), calibration)),
@@ -195,17 +195,17 @@ fn summarise(
 }
 
 /// Everything one run needs.
-struct Job {
+pub(crate) struct Job {
     sim: Simulator,
     detector: Detector,
     tracker: Box<dyn Tracker + Send>,
     tracker_kind: TrackerArg,
     robot: SimRobot,
     seed: u64,
-    calibration: Calibration,
+    pub(crate) calibration: Calibration,
 }
 
-fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64, kind: TrackerArg) -> Result<Job> {
+pub(crate) fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64, kind: TrackerArg) -> Result<Job> {
     let calibration = cfg.calibration.clone().unwrap_or_else(|| Calibration::with_scale(sc.camera.mm_per_px));
     calibration.validate()?;
     let sim = Simulator::new(sc);
@@ -217,7 +217,7 @@ fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64, kind: Trac
 }
 
 /// Runs one job; `record` also sees the ground truth.
-fn run_job(
+pub(crate) fn run_job(
     job: &mut Job,
     cancel: &AtomicBool,
     mut record: impl FnMut(&Step, &AnyFrame, &GroundTruth) -> Result<(), String>,
@@ -259,7 +259,7 @@ pub struct TrackArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Tracker.
-    #[arg(long, value_enum, default_value = "thesis")]
+    #[arg(long, value_enum, default_value = "beadtrack")]
     tracker: TrackerArg,
     /// Job config (TOML: [detect], [tracker], [beadtrack], [calibration]); default configs/track.toml.
     #[arg(long, value_name = "FILE")]

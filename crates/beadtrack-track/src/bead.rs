@@ -112,6 +112,9 @@ pub struct BeadConfig {
     pub end_probe_mm: f64,
     /// Stop when a move is shorter than this and the end is in view (mm).
     pub min_increment_mm: f64,
+    /// A sent move the robot's pose has not shown after this many frames is
+    /// taken as lost (lag compensation).
+    pub max_lag_frames: usize,
     /// Stop after this many images.
     pub max_images: usize,
     /// Background flattening of the bead mask used to acquire the bead (px);
@@ -146,6 +149,7 @@ impl Default for BeadConfig {
             search_radius_mm: 16.0,
             end_probe_mm: 0.0,
             min_increment_mm: 0.5,
+            max_lag_frames: 5,
             max_images: 400,
             flatten_radius_px: 40,
             filter: FilterConfig::default(),
@@ -195,6 +199,15 @@ impl BeadConfig {
         }
         if !(self.learn_rate.is_finite() && (0.0..=1.0).contains(&self.learn_rate)) {
             return Err(format!("beadtrack.learn_rate must be in 0..1, got {}", self.learn_rate));
+        }
+        if !(self.slice_px >= 0.5) {
+            return Err(format!("beadtrack.slice_px must be at least 0.5, got {}", self.slice_px));
+        }
+        if self.search_step_mm != 0.0 && self.search_step_mm < 0.1 {
+            return Err(format!(
+                "beadtrack.search_step_mm must be 0 (automatic) or at least 0.1, got {}",
+                self.search_step_mm
+            ));
         }
         if self.min_samples < 3 {
             return Err(format!("beadtrack.min_samples must be at least 3, got {}", self.min_samples));
@@ -266,6 +279,8 @@ struct View<'a> {
     pose: Pose,
     centre: Point2,
     roi: Point2,
+    /// The crop's far corner (exclusive), full-frame pixels.
+    roi_end: Point2,
     w: f64,
     h: f64,
 }
@@ -284,9 +299,21 @@ impl View<'_> {
         let n = o[0].hypot(o[1]).max(1e-12);
         Point2::new(o[0] / n, o[1] / n)
     }
+    /// Distance of `p` from the edge of the crop, where pixels are read.
     fn border(&self, p: Point2) -> f64 {
-        p.x.min(p.y).min(self.w - 1.0 - p.x).min(self.h - 1.0 - p.y)
+        (p.x - self.roi.x).min(p.y - self.roi.y).min(self.roi_end.x - 1.0 - p.x).min(self.roi_end.y - 1.0 - p.y)
     }
+}
+
+/// Most slices either side of the camera, and most search waypoints.
+const MAX_SLICES: i64 = 2000;
+const MAX_WAYPOINTS: usize = 400;
+
+/// `1, 2, ... ` times `step` up to `limit`, at most `MAX_WAYPOINTS`.
+fn multiples(step: f64, limit: f64) -> impl Iterator<Item = f64> {
+    let n =
+        if step > 0.0 && limit.is_finite() { ((limit / step + 1e-9).floor() as usize).min(MAX_WAYPOINTS) } else { 0 };
+    (1..=n).map(move |i| i as f64 * step)
 }
 
 /// The beadtrack tracker.
@@ -310,7 +337,7 @@ pub struct BeadTracker {
     /// Where the bead was last lost: losing it there again ends the search.
     lost_at: Option<[f64; 2]>,
     /// Moves sent that the reported pose does not show yet (a lagging robot).
-    pending: std::collections::VecDeque<[f64; 2]>,
+    pending: std::collections::VecDeque<([f64; 2], usize)>,
     last_pose: Option<[f64; 2]>,
     /// Where the camera will be once the pending moves land.
     expected: [f64; 2],
@@ -349,6 +376,20 @@ impl BeadTracker {
         }
     }
 
+    /// Outside a search, true; during one, whether `r` holds bead beyond the
+    /// farthest seen: the bead behind is the one that was lost.
+    fn beyond_frontier(&self, arc: &Arc, r: &Reading) -> bool {
+        let Some(frontier) = self.search.as_ref().map(|s| s.frontier) else { return true };
+        let (s_front, _) = arc.locate(frontier);
+        r.samples.iter().any(|s| arc.locate(s.mm).0 > s_front + self.cfg.end_confirm_mm)
+    }
+
+    /// Whether the next frame may need the bead mask: the first frame, and
+    /// during a search. Otherwise only the median image is read.
+    pub fn acquiring(&self) -> bool {
+        self.filter.is_none() || self.search.is_some()
+    }
+
     fn window_mm(&self) -> f64 {
         match self.cfg.policy {
             BeadPolicy::History => self.cfg.window_mm,
@@ -373,7 +414,10 @@ impl BeadTracker {
         let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
         let reach = (view.w.hypot(view.h) * m) * 0.75;
         let mut r = Reading::default();
-        let n_slices = (reach / slice_mm).ceil() as i64;
+        // Slices along a circle stop half-way round it, either way.
+        let k_abs = arc.curvature_per_mm.abs();
+        let reach = if k_abs > 0.0 { reach.min(std::f64::consts::PI / k_abs) } else { reach };
+        let n_slices = ((reach / slice_mm).ceil() as i64).clamp(0, MAX_SLICES);
         for k in -n_slices..=n_slices {
             let s = k as f64 * slice_mm;
             let p = arc.point_at(s);
@@ -387,19 +431,21 @@ impl BeadTracker {
             let npx = view.dir_px(normal);
             let sigma = filter.map(|f| f.lateral_sigma_at(s)).unwrap_or(0.0);
             let half_mm = (window_mm + 3.0 * sigma).min(0.5 * view.w.min(view.h) * m);
-            let n = ((half_mm / m) + 1.5 * width_px + 4.0).ceil() as usize;
-            sample_line(img, px.sub(view.roi), npx, n, 1.0, &mut self.line);
-            let found = features(&self.line, width_px, self.cfg.min_contrast, &mut self.profile);
+            // A wide bead is sampled coarser: about 12 samples across it.
+            let step = (width_px / 12.0).clamp(1.0, 8.0);
+            let n = (((half_mm / m) + 1.5 * width_px) / step + 4.0).ceil() as usize;
+            sample_line(img, px.sub(view.roi), npx, n, step, &mut self.line);
+            let found = features(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile);
             let mut ridges: Vec<(f64, f64, f64, f64, f64)> = Vec::new();
             for f in &found {
-                let off_mm = (f.position - n as f64) * m;
+                let off_mm = (f.position - n as f64) * step * m;
                 if off_mm.abs() > half_mm {
                     continue;
                 }
                 match f.kind {
                     FeatureKind::Step => r.steps += 1,
                     FeatureKind::Ridge => {
-                        let wmm = f.width * m;
+                        let wmm = f.width * step * m;
                         if !(wmm <= self.width_mm * tol && wmm >= self.width_mm / tol) {
                             r.width_rejected += 1;
                         } else if f.contrast < min_contrast {
@@ -515,29 +561,42 @@ impl BeadTracker {
     /// and the next move must start where the pending ones end.
     fn settle(&mut self, here: [f64; 2]) {
         if let Some(last) = self.last_pose {
-            let mut delta = [here[0] - last[0], here[1] - last[1]];
-            while let Some(&m) = self.pending.front() {
-                let (dx, dy) = (delta[0] - m[0], delta[1] - m[1]);
-                let moved = delta[0].hypot(delta[1]);
-                if moved < 1e-9 {
-                    break;
+            let delta = [here[0] - last[0], here[1] - last[1]];
+            // The oldest j moves have landed if the pose moved by about their
+            // sum (a robot's execution error is far below the tolerance).
+            let mut sum = [0.0, 0.0];
+            let mut best = (0usize, delta[0].hypot(delta[1]));
+            for (j, (m, _)) in self.pending.iter().enumerate() {
+                sum = [sum[0] + m[0], sum[1] + m[1]];
+                let miss = (delta[0] - sum[0]).hypot(delta[1] - sum[1]);
+                if miss < best.1 {
+                    best = (j + 1, miss);
                 }
-                // The oldest move has landed if the pose moved by about it.
-                if dx.hypot(dy) > (0.25 * m[0].hypot(m[1])).max(0.5) && dx.hypot(dy) >= moved {
-                    break;
-                }
-                self.pending.pop_front();
-                delta = [dx, dy];
+            }
+            let tol = (0.25 * sum[0].hypot(sum[1]).min(delta[0].hypot(delta[1]))).max(0.5);
+            if best.0 > 0 && best.1 <= tol {
+                self.pending.drain(..best.0);
             }
         }
+        // A move the pose never shows is dropped after `max_lag_frames`.
+        self.pending.retain_mut(|(_, age)| {
+            *age += 1;
+            *age <= self.cfg.max_lag_frames + 1
+        });
         self.last_pose = Some(here);
-        let sum = self.pending.iter().fold([0.0, 0.0], |a, m| [a[0] + m[0], a[1] + m[1]]);
+        let sum = self.pending.iter().fold([0.0, 0.0], |a, (m, _)| [a[0] + m[0], a[1] + m[1]]);
         self.expected = [here[0] + sum[0], here[1] + sum[1]];
     }
 
     fn go(&mut self, mut d: Decision, view: &View, to: [f64; 2]) -> Decision {
         let mv = [to[0] - self.expected[0], to[1] - self.expected[1]];
-        self.pending.push_back(mv);
+        if !(mv[0].is_finite() && mv[1].is_finite()) {
+            d.rejected.push("the move is not finite".into());
+            return self.stop(d, StopReason::NoBead);
+        }
+        if mv[0].hypot(mv[1]) > 1e-6 {
+            self.pending.push_back((mv, 0));
+        }
         d.increment_mm = mv[0].hypot(mv[1]);
         self.travelled_mm += d.increment_mm;
         d.travelled_mm = self.travelled_mm;
@@ -549,11 +608,13 @@ impl BeadTracker {
     }
 
     fn search_step(&self, view: &View) -> f64 {
-        if self.cfg.search_step_mm > 0.0 {
+        let step = if self.cfg.search_step_mm > 0.0 {
             self.cfg.search_step_mm
         } else {
             view.w.min(view.h) * self.calib.mm_per_px / 3.0
-        }
+        };
+        // Not below a tenth of a millimetre (a zero-sized view, a broken calibration).
+        if step.is_finite() { step.max(0.1) } else { 0.1 }
     }
 
     /// No bead this frame: coast, spiral, return, stop.
@@ -575,17 +636,14 @@ impl BeadTracker {
             }
             let mut waypoints = Vec::new();
             let (s0, _) = filter.arc.locate(here);
-            let mut s = step;
-            while s <= self.cfg.max_coast_mm + 1e-9 {
+            for s in multiples(step, self.cfg.max_coast_mm) {
                 waypoints.push(filter.arc.point_at(s0 + s));
-                s += step;
             }
             let (t, n) = {
                 let h = filter.arc.heading_at(filter.arc.locate(last_good).0);
                 ([h.cos(), h.sin()], [-h.sin(), h.cos()])
             };
-            let mut r = step;
-            while r <= self.cfg.search_radius_mm + 1e-9 {
+            for r in multiples(step, self.cfg.search_radius_mm) {
                 for (a, b) in [
                     (1.0, 0.0),
                     (1.0, 1.0),
@@ -599,8 +657,8 @@ impl BeadTracker {
                     waypoints
                         .push([last_good[0] + r * (a * t[0] + b * n[0]), last_good[1] + r * (a * t[1] + b * n[1])]);
                 }
-                r += step;
             }
+            waypoints.truncate(MAX_WAYPOINTS);
             waypoints.push(last_good);
             let frontier = self.frontier.unwrap_or(last_good);
             self.search = Some(Search { waypoints, next: 0, last_good, frontier, at_end: false });
@@ -617,6 +675,11 @@ impl BeadTracker {
             d.end_estimate_mm = Some(search.last_good);
             d.rejected.push("search exhausted: the bead is lost".into());
             return self.stop(d, StopReason::NoBead);
+        }
+        if !self.pending.is_empty() {
+            // The robot has not reached the last waypoint yet.
+            d.action = "hold".into();
+            return d;
         }
         let to = search.waypoints[search.next];
         search.next += 1;
@@ -640,6 +703,14 @@ impl BeadTracker {
             return self.stop(d, StopReason::MaxImages);
         }
         let (w, h) = (width as f64, height as f64);
+        if !(pose.x_mm.is_finite() && pose.y_mm.is_finite() && pose.theta_deg.is_finite()) {
+            d.rejected.push("the robot's pose is not finite".into());
+            return self.stop(d, StopReason::FrameError { message: "the robot's pose is not finite".into() });
+        }
+        if width == 0 || height == 0 {
+            d.rejected.push("an empty frame".into());
+            return self.stop(d, StopReason::FrameError { message: "an empty frame".into() });
+        }
         self.settle([pose.x_mm, pose.y_mm]);
         let calib = self.calib.clone();
         let view = View {
@@ -647,10 +718,15 @@ impl BeadTracker {
             pose,
             centre: Point2::new((w - 1.0) / 2.0, (h - 1.0) / 2.0),
             roi: Point2::new(det.roi.x as f64, det.roi.y as f64),
+            roi_end: Point2::new((det.roi.x + det.roi.width) as f64, (det.roi.y + det.roi.height) as f64),
             w,
             h,
         };
-        if stages.median.width() != det.roi.width || stages.median.height() != det.roi.height || det.roi.width == 0 {
+        if stages.median.width() != det.roi.width
+            || stages.median.height() != det.roi.height
+            || det.roi.width == 0
+            || det.roi.height == 0
+        {
             return self.lost(d, &view, "no image to read".into());
         }
         let here = [pose.x_mm, pose.y_mm];
@@ -668,7 +744,11 @@ impl BeadTracker {
             let arc = f.arc;
             let r = self.read(&stages.median, &view, &arc, Some(f), self.window_mm());
             if r.samples.len() >= self.cfg.min_samples {
-                reading = Some((arc, r));
+                if self.beyond_frontier(&arc, &r) {
+                    reading = Some((arc, r));
+                } else {
+                    d.rejected.push("no bead beyond the farthest seen along the prediction".into());
+                }
             } else {
                 d.rejected.push(format!(
                     "{} bead samples along the prediction ({} of the wrong width, {} too faint, {} single steps: plate edge or shadow border)",
@@ -682,8 +762,12 @@ impl BeadTracker {
         if reading.is_none() && (self.filter.is_none() || self.search.is_some()) {
             let prefer = self.filter.as_ref().map(|f| f.arc.heading_rad);
             if let Some((arc, r)) = self.acquire(stages, &view, prefer) {
-                reading = Some((arc, r));
-                acquired = true;
+                if self.beyond_frontier(&arc, &r) {
+                    reading = Some((arc, r));
+                    acquired = true;
+                } else {
+                    d.rejected.push("the bead found is the one behind, not a way on".into());
+                }
             }
         }
         let Some((arc, r)) = reading else {
@@ -758,18 +842,6 @@ impl BeadTracker {
             }
         };
         self.rejected_in_row = 0;
-        // During a search only bead beyond the farthest seen is a way on:
-        // the bead behind is the one that was lost.
-        if let Some(frontier) = self.search.as_ref().map(|s| s.frontier) {
-            let (s_front, _) = filter.arc.locate(frontier);
-            let beyond = samples.iter().any(|s| filter.arc.locate(s.mm).0 > s_front + self.cfg.end_confirm_mm);
-            if !beyond {
-                if !acquired {
-                    self.filter = Some(filter);
-                }
-                return self.lost(d, &view, "no bead beyond the farthest seen".into());
-            }
-        }
         if self.search.take().is_some() {
             d.rejected.push("bead recovered".into());
         }
@@ -780,7 +852,7 @@ impl BeadTracker {
         // The filtered arc about the camera.
         let (s_here, _) = filter.arc.locate(here);
         if s_here.abs() > 1e-9 {
-            filter.advance(s_here);
+            filter.reorigin(s_here);
         }
         let arc = filter.arc;
         let s_max = samples.iter().map(|s| arc.locate(s.mm).0).fold(f64::NEG_INFINITY, f64::max);
@@ -832,10 +904,8 @@ impl BeadTracker {
                     let step = self.search_step(&view).min(self.cfg.end_probe_mm);
                     let (s_end, _) = arc.locate(e);
                     let mut waypoints = Vec::new();
-                    let mut k = step;
-                    while k <= self.cfg.end_probe_mm + 1e-9 {
+                    for k in multiples(step, self.cfg.end_probe_mm) {
                         waypoints.push(arc.point_at(s_end + k));
-                        k += step;
                     }
                     waypoints.push(e);
                     self.search = Some(Search { waypoints, next: 0, last_good: e, frontier: e, at_end: true });

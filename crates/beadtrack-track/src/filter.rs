@@ -120,8 +120,10 @@ pub struct ArcFit {
     pub sigma_mm: f64,
 }
 
-/// Fits the arc by Gauss-Newton on the exact distance to the arc, rejecting
-/// points farther than `max(3 × 1.4826 × MAD, 3 × min_sigma)` from it.
+/// Fits the arc by Gauss-Newton on the exact distance to the arc. The first
+/// round uses the points within `3 × 1.4826 × MAD` of the reference's median
+/// residual; from the second round on, points farther than
+/// `max(3 × 1.4826 × MAD, 3 × min_sigma)` from the current fit are left out.
 /// When the points span less than `min_span_mm` along the arc, the
 /// curvature is not fitted (it stays `prior_kappa`) and neither is the turn
 /// below a third of that span. `None` with fewer than 3 points.
@@ -146,7 +148,19 @@ pub fn fit_arc(
         1
     };
     let mut x = Vector3::new(0.0, 0.0, prior_kappa);
-    let mut inliers = vec![true; points.len()];
+    // Start from the points that agree with the reference: an outlier at the
+    // end of the span would otherwise bend the first step.
+    let r0: Vec<f64> = points.iter().map(|&p| residual(reference, p, &x)).collect();
+    let mut sorted = r0.clone();
+    sorted.sort_by(f64::total_cmp);
+    let mid = sorted[sorted.len() / 2];
+    let mut spread: Vec<f64> = r0.iter().map(|r| (r - mid).abs()).collect();
+    spread.sort_by(f64::total_cmp);
+    let limit0 = 3.0 * (1.4826 * spread[spread.len() / 2]).max(min_sigma);
+    let mut inliers: Vec<bool> = r0.iter().map(|r| (r - mid).abs() <= limit0).collect();
+    if inliers.iter().filter(|k| **k).count() < 3 {
+        inliers = vec![true; points.len()];
+    }
     let mut sigma = min_sigma;
     let mut jtj = Matrix3::identity();
     for round in 0..6 {
@@ -233,25 +247,38 @@ impl BeadFilter {
         }
     }
 
-    /// Moves the reference `ds` mm along the arc, growing the uncertainty.
-    pub fn advance(&mut self, ds: f64) {
+    /// Moves the reference `ds` mm along the arc without new uncertainty:
+    /// the same estimate, described from another point.
+    pub fn reorigin(&mut self, ds: f64) {
         let origin = self.arc.point_at(ds);
         self.arc = Arc { origin_mm: origin, heading_rad: self.arc.heading_at(ds), ..self.arc };
         let f = Matrix3::new(1.0, ds, 0.5 * ds * ds, 0.0, 1.0, ds, 0.0, 0.0, 1.0);
+        self.p = f * self.p * f.transpose();
+    }
+
+    /// Moves the reference `ds` mm along the arc (backwards when negative),
+    /// growing the uncertainty with the distance and adding the pose noise.
+    pub fn advance(&mut self, ds: f64) {
+        if !ds.is_finite() {
+            return;
+        }
+        self.reorigin(ds);
         let s = ds.abs();
+        // Going backwards flips the signs of the lateral-heading and heading-curvature terms.
+        let sign = ds.signum();
         let q = self.cfg.curvature_noise.powi(2)
             * Matrix3::new(
                 s.powi(5) / 20.0,
-                s.powi(4) / 8.0,
+                sign * s.powi(4) / 8.0,
                 s.powi(3) / 6.0,
-                s.powi(4) / 8.0,
+                sign * s.powi(4) / 8.0,
                 s.powi(3) / 3.0,
-                s.powi(2) / 2.0,
+                sign * s.powi(2) / 2.0,
                 s.powi(3) / 6.0,
-                s.powi(2) / 2.0,
+                sign * s.powi(2) / 2.0,
                 s,
             );
-        self.p = f * self.p * f.transpose() + q;
+        self.p += q;
         self.p[(0, 0)] += self.cfg.pose_noise_mm.powi(2);
     }
 

@@ -13,14 +13,15 @@ use crate::thesis::{Decision, StopReason, ThesisTracker};
 
 /// A tracker: one decision per frame.
 pub trait Tracker {
-    /// Whether [`Tracker::decide`] needs the stage images (costs the binary
-    /// and morphology stages in general mode).
+    /// Whether [`Tracker::decide`] needs every stage image for the next
+    /// frame (costs the binary and morphology stages in general mode).
     fn needs_stages(&self) -> bool {
         false
     }
     /// Decides on one frame of `width × height` pixels taken at `pose`;
-    /// `stages` are the detector's images of the crop `det.roi` (current
-    /// only when [`Tracker::needs_stages`]).
+    /// `stages` are the detector's images of the crop `det.roi`: `stretch`
+    /// and `median` are always this frame's, the others only when
+    /// [`Tracker::needs_stages`] was true.
     fn decide(
         &mut self,
         det: &BeadDetection,
@@ -39,7 +40,7 @@ impl Tracker for ThesisTracker {
 
 impl Tracker for BeadTracker {
     fn needs_stages(&self) -> bool {
-        true
+        self.acquiring()
     }
     fn decide(
         &mut self,

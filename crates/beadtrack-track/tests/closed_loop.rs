@@ -155,3 +155,70 @@ fn the_policy_chooses_among_parallel_beads() {
     assert!((mean_y(BeadPolicy::Left) - 54.0).abs() < 0.3);
     assert!((mean_y(BeadPolicy::Right) - 46.0).abs() < 0.3);
 }
+
+/// A plate the tracker has never seen: an S-curve through random points,
+/// a random width, contrast, edge wobble and spatter, from `seed`.
+fn random_plate(seed: u64) -> String {
+    let mut state = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut uniform = move |lo: f64, hi: f64| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+    };
+    let points: Vec<String> =
+        (0..5).map(|k| format!("[{:.1}, {:.1}]", 20.0 + 45.0 * k as f64, 50.0 + uniform(-15.0, 15.0))).collect();
+    let width = uniform(2.0, 6.0);
+    let contrast = uniform(0.15, 0.4);
+    let wobble = uniform(0.0, 0.1 * width);
+    let spatter = uniform(0.0, 12.0).floor();
+    let first = points[0]
+        .trim_matches(|c| c == '[' || c == ']')
+        .split(", ")
+        .map(|v| v.parse::<f64>().unwrap())
+        .collect::<Vec<_>>();
+    format!(
+        r#"
+name = "random-{seed}"
+description = "never seen"
+[plate]
+width_mm = 240.0
+height_mm = 100.0
+[[beads]]
+path = {{ kind = "spline", points = [{}] }}
+width_mm = {width:.2}
+contrast = {contrast:.3}
+edge_wobble_mm = {wobble:.2}
+spatter_per_100mm = {spatter}
+[start]
+x_mm = {:.2}
+y_mm = {:.2}
+jitter_mm = 0.5
+"#,
+        points.join(", "),
+        first[0] + 2.0,
+        first[1]
+    )
+}
+
+#[test]
+fn plates_it_has_never_seen_are_tracked_to_their_end() {
+    // Nothing in the config depends on these plates: width and contrast are
+    // learned on the first frames.
+    let n: u64 = std::env::var("BEADTRACK_RANDOM_PLATES").ok().and_then(|v| v.parse().ok()).unwrap_or(8);
+    for seed in 0..n {
+        let plate = random_plate(seed);
+        let (steps, stop, _) = run(&plate, BeadConfig::default(), seed);
+        let offsets: Vec<f64> = steps[1..].iter().map(|(_, t)| t.offset_mm).collect();
+        let mean = offsets.iter().sum::<f64>() / offsets.len() as f64;
+        let max = offsets.iter().copied().fold(0.0, f64::max);
+        let last = &steps.last().expect("steps").1;
+        assert!(matches!(stop, StopReason::BeadEnd { .. }), "plate {seed}: {stop:?}\n{plate}");
+        assert!(
+            last.distance_to_end_mm.abs() < 2.0,
+            "plate {seed}: {:.2} mm from the end\n{plate}",
+            last.distance_to_end_mm
+        );
+        assert!(mean < 0.3 && max < 1.5, "plate {seed}: mean {mean:.2} max {max:.2} mm\n{plate}");
+    }
+}

@@ -42,6 +42,10 @@ pub struct ProfileFeature {
 pub fn sample_line(img: &Frame<u8>, origin: Point2, dir: Point2, n: usize, step: f64, out: &mut Vec<f32>) {
     out.clear();
     let (w, h) = (img.width(), img.height());
+    if w == 0 || h == 0 {
+        out.resize(2 * n + 1, f32::NAN);
+        return;
+    }
     let px = img.as_slice();
     for k in -(n as i64)..=(n as i64) {
         let p = origin.add(dir.scale(k as f64 * step));
