@@ -200,7 +200,7 @@ impl BeadConfig {
         if !(self.learn_rate.is_finite() && (0.0..=1.0).contains(&self.learn_rate)) {
             return Err(format!("beadtrack.learn_rate must be in 0..1, got {}", self.learn_rate));
         }
-        if !(self.slice_px >= 0.5) {
+        if self.slice_px.is_nan() || self.slice_px < 0.5 {
             return Err(format!("beadtrack.slice_px must be at least 0.5, got {}", self.slice_px));
         }
         if self.search_step_mm != 0.0 && self.search_step_mm < 0.1 {
