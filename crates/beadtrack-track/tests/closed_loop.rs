@@ -166,17 +166,13 @@ fn random_plate(seed: u64) -> String {
         state ^= state << 17;
         lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
     };
+    let ys: Vec<f64> = (0..5).map(|_| 50.0 + uniform(-15.0, 15.0)).collect();
     let points: Vec<String> =
-        (0..5).map(|k| format!("[{:.1}, {:.1}]", 20.0 + 45.0 * k as f64, 50.0 + uniform(-15.0, 15.0))).collect();
+        ys.iter().enumerate().map(|(k, y)| format!("[{:.1}, {y:.1}]", 20.0 + 45.0 * k as f64)).collect();
     let width = uniform(2.0, 6.0);
     let contrast = uniform(0.15, 0.4);
     let wobble = uniform(0.0, 0.1 * width);
     let spatter = uniform(0.0, 12.0).floor();
-    let first = points[0]
-        .trim_matches(|c| c == '[' || c == ']')
-        .split(", ")
-        .map(|v| v.parse::<f64>().unwrap())
-        .collect::<Vec<_>>();
     format!(
         r#"
 name = "random-{seed}"
@@ -196,8 +192,8 @@ y_mm = {:.2}
 jitter_mm = 0.5
 "#,
         points.join(", "),
-        first[0] + 2.0,
-        first[1]
+        22.0,
+        (ys[0] * 10.0).round() / 10.0
     )
 }
 
