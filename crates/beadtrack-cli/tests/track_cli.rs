@@ -41,12 +41,12 @@ fn track_records_a_complete_run_that_replays_exactly() {
         assert!(!s[key].is_null(), "{key} missing: {s}");
     }
     assert_eq!(s["scenario"], "seq1a");
-    assert_eq!(s["tracker"], "thesis");
+    assert_eq!(s["tracker"], "beadtrack", "the default tracker");
     let images = s["images"].as_u64().unwrap();
     assert!(images >= 5, "{s}");
-    assert!(s["mean_offset_mm"].as_f64().unwrap() < 2.0, "the default straight plate tracks: {s}");
-    assert_eq!(s["stop_reason"], "small_increment");
-    assert!(s["end_error_mm"].as_f64().unwrap() < 5.0, "it stops at the bead's end: {s}");
+    assert!(s["mean_offset_mm"].as_f64().unwrap() < 0.3, "the default straight plate tracks: {s}");
+    assert_eq!(s["stop_reason"], "bead_end");
+    assert!(s["end_error_mm"].as_f64().unwrap() < 2.0, "it stops at the bead's end: {s}");
     let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
     assert_eq!(log.lines().count() as u64, images);
     for (i, line) in log.lines().enumerate() {
@@ -71,13 +71,15 @@ fn track_records_a_complete_run_that_replays_exactly() {
 }
 
 #[test]
-fn a_plate_edge_drags_the_thesis_tracker_off_and_the_robot_stops_it() {
+fn a_plate_edge_drags_the_thesis_tracker_off_but_not_beadtrack() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tmp.path().join("t.toml");
     std::fs::write(&cfg, "[tracker]\nmax_images = 60\n").unwrap();
     let dir = tmp.path().join("run");
     let s = ok_json(&beadtrack(&[
         "track",
+        "--tracker",
+        "thesis",
         "--scenario",
         "edge-end",
         "--config",
@@ -89,6 +91,13 @@ fn a_plate_edge_drags_the_thesis_tracker_off_and_the_robot_stops_it() {
     // The thesis's fate near a plate edge: it does not stop at the bead's end.
     assert!(s["end_error_mm"].as_f64().unwrap() > 10.0, "{s}");
     assert!(["max_images", "robot_refused"].contains(&s["stop_reason"].as_str().unwrap()), "{s}");
+    // The beadtrack tracker tells the edge (a step) from the bead (a ridge) and stops at the end.
+    let dir = tmp.path().join("run-beadtrack");
+    let s = ok_json(&beadtrack(&["track", "--scenario", "edge-end", "--json", "--out", dir.to_str().unwrap()]));
+    assert_eq!(s["stop_reason"], "bead_end", "{s}");
+    assert!(s["end_error_mm"].as_f64().unwrap() < 2.0, "{s}");
+    let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
+    assert!(log.contains("single steps (plate edge or shadow border), not followed"), "the log gives the reason");
 }
 
 #[test]
@@ -119,6 +128,8 @@ fn ctrl_c_ends_the_run_cleanly() {
     let child = Command::new(env!("CARGO_BIN_EXE_beadtrack"))
         .args([
             "track",
+            "--tracker",
+            "thesis",
             "--scenario",
             "edge-end",
             "--json",

@@ -110,7 +110,8 @@ pub struct BeadConfig {
     /// At an end seen in view, look this far past it for more bead before
     /// stopping (a gap longer than the view); 0 = stop at once (mm).
     pub end_probe_mm: f64,
-    /// Stop when a move is shorter than this and the end is in view (mm).
+    /// Stop when a move is shorter than this (mm): `bead_end` when the end
+    /// is in view, else `small_increment`.
     pub min_increment_mm: f64,
     /// A sent move the robot's pose has not shown after this many frames is
     /// taken as lost (lag compensation).

@@ -158,7 +158,10 @@ impl StopReason {
 /// What the tracker decided for one frame, with everything that led to it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
-    /// `"move"`, `"hold"` (no bead, retry) or `"stop"`.
+    /// `"move"`; `"hold"` (send nothing this frame: the thesis tracker saw
+    /// no bead and retries, the beadtrack tracker waits for a lagging
+    /// robot); `"search"` (beadtrack: a lost-bead search move, sent like a
+    /// move); or `"stop"`.
     pub action: String,
     /// The move to send (zero for hold and stop).
     pub command: Move,
