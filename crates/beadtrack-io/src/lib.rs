@@ -5,6 +5,8 @@
 //! - TIFF: 8-, 16-bit, 32- and 64-bit float grey, any compression the `tiff`
 //!   crate decodes (LZW, Deflate, PackBits, with predictors). The first page.
 //! - Folders: every PNG/TIFF inside, in natural order (`f2` before `f10`).
+//! - Recordings (multi-frame files: `.ptw`, `.sfmov`, `.mat`, multi-page
+//!   TIFF): [`recording`].
 //!
 //! Decoding is bounded (at most [`MAX_SIDE`] pixels a side), so a hostile
 //! header cannot make us allocate gigabytes. Every error names the file.
@@ -14,6 +16,10 @@ use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
 
 use beadtrack_core::{AnyFrame, Frame, FrameError};
+
+pub mod recording;
+
+pub use recording::{OpenOptions, RecordedFrame, Recording, open_recording};
 
 /// Largest accepted frame side, in pixels.
 pub const MAX_SIDE: u32 = 32768;
@@ -54,6 +60,16 @@ pub enum FrameIoError {
         /// The inconsistency.
         source: FrameError,
     },
+    /// A recording whose bytes contradict its own header, or end early.
+    #[error("{path}: at byte {offset}: {message}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// Where (bytes from the start of the file).
+        offset: u64,
+        /// What is wrong.
+        message: String,
+    },
     /// The image could not be encoded.
     #[error("{path}: cannot write image: {message}")]
     Encode {
@@ -64,11 +80,11 @@ pub enum FrameIoError {
     },
 }
 
-fn decode_err(path: &Path, e: impl std::fmt::Display) -> FrameIoError {
+pub(crate) fn decode_err(path: &Path, e: impl std::fmt::Display) -> FrameIoError {
     FrameIoError::Decode { path: path.to_path_buf(), message: e.to_string() }
 }
 
-fn io_err(path: &Path, source: std::io::Error) -> FrameIoError {
+pub(crate) fn io_err(path: &Path, source: std::io::Error) -> FrameIoError {
     FrameIoError::Io { path: path.to_path_buf(), source }
 }
 
@@ -139,12 +155,21 @@ fn read_png(path: &Path) -> Result<AnyFrame, FrameIoError> {
 }
 
 fn read_tiff(path: &Path) -> Result<AnyFrame, FrameIoError> {
-    use tiff::ColorType;
-    use tiff::decoder::{Decoder, DecodingResult, Limits};
+    use tiff::decoder::{Decoder, Limits};
     let file = File::open(path).map_err(|e| io_err(path, e))?;
     let mut limits = Limits::default();
     limits.decoding_buffer_size = 4 << 30;
     let mut dec = Decoder::new(BufReader::new(file)).map_err(|e| decode_err(path, e))?.with_limits(limits);
+    decode_tiff_page(path, &mut dec)
+}
+
+/// Decodes the decoder's current TIFF page as one grey frame.
+pub(crate) fn decode_tiff_page(
+    path: &Path,
+    dec: &mut tiff::decoder::Decoder<BufReader<File>>,
+) -> Result<AnyFrame, FrameIoError> {
+    use tiff::ColorType;
+    use tiff::decoder::DecodingResult;
     let (w, h) = dec.dimensions().map_err(|e| decode_err(path, e))?;
     if w == 0 || h == 0 || w > MAX_SIDE || h > MAX_SIDE {
         return Err(decode_err(path, format!("frame size {w}x{h} is outside 1..{MAX_SIDE}")));
