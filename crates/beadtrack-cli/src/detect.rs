@@ -35,15 +35,23 @@ pub enum Format {
   beadtrack detect data/samples
   beadtrack detect --mode straight --config my.toml frame_001.tif
   beadtrack detect --stages out/stages --overlay out/overlay data/samples/weld_320x256_0_u16.png
+  beadtrack detect --format text data/ir/rec.sfmov          a FLIR recording, a line per frame
+  beadtrack detect --var frames sequence.mat                a MATLAB H x W x N stack
 
 Coordinates in the output are pixels of the cropped region (the --stages
-images); add roi.x, roi.y for frame coordinates. A frame without a bead gives
+images); add roi.x, roi.y for frame coordinates. Frames of a recording carry
+\"frame\" (from 0) and are named <stem>_fNNNNN in --stages and --overlay. A frame without a bead gives
 \"found\": false with a reason; a file that cannot be read gives an \"error\"
 line, the others are still processed, and the exit status is 1.")]
 pub struct DetectArgs {
-    /// Frame files (PNG, TIFF; 8/16-bit or float) or folders of them.
+    /// Frame files (PNG, TIFF; 8/16-bit or float), folders of them, or
+    /// recordings: Cedip/FLIR `.ptw`, FLIR `.sfmov`, MATLAB v5 `.mat`
+    /// (H×W or H×W×N), multi-page TIFF.
     #[arg(required = true, value_name = "PATH")]
     paths: Vec<PathBuf>,
+    /// The `.mat` variable holding the frames (default: the largest 2-D or 3-D numeric array).
+    #[arg(long, value_name = "NAME")]
+    var: Option<String>,
     /// Pipeline; overrides `mode` in the config file.
     #[arg(long, value_enum)]
     mode: Option<ModeArg>,
@@ -166,54 +174,109 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
     let want_images = args.stages.is_some() || args.overlay.is_some();
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
-    let mut failed = 0usize;
-    let mut found = 0usize;
+    let (mut failed, mut found, mut frames) = (0usize, 0usize, 0usize);
     let stems = output_stems(&files);
+    let opts = beadtrack_io::OpenOptions { mat_var: args.var.clone() };
+    let error_line = |out: &mut dyn Write, file: &Path, frame: Option<usize>, e: &anyhow::Error| -> Result<()> {
+        eprintln!("beadtrack: error: {e:#}");
+        match format {
+            Format::Json => writeln!(
+                out,
+                "{}",
+                json!({ "file": file.display().to_string(), "frame": frame, "found": false, "error": format!("{e:#}") })
+            )?,
+            Format::Text => writeln!(out, "{}: error: {e:#}", file.display())?,
+        }
+        Ok(())
+    };
     for (file, st) in files.iter().zip(&stems) {
-        let outcome = beadtrack_io::read_frame(file).map_err(anyhow::Error::from).and_then(|frame| {
-            let det = if want_images { detector.detect_with_stages(&frame) } else { detector.detect(&frame) }
-                .with_context(|| format!("{}", file.display()))?;
-            Ok((frame, det))
-        });
-        match outcome {
-            Ok((frame, det)) => {
-                found += usize::from(det.found);
-                let mut rec = record(file, &frame, &det);
-                if let Some(dir) = &args.stages {
-                    let written = write_stages(dir, st, &detector)?;
-                    let map: serde_json::Map<String, Value> =
-                        written.into_iter().map(|(k, p)| (k.to_string(), json!(p.display().to_string()))).collect();
-                    rec["stages"] = Value::Object(map);
-                }
-                if let Some(dir) = &args.overlay {
-                    let centre = beadtrack_core::Point2::new(
-                        (frame.width() as f64 - 1.0) / 2.0 - det.roi.x as f64,
-                        (frame.height() as f64 - 1.0) / 2.0 - det.roi.y as f64,
-                    );
-                    let img =
-                        overlay::render(&detector.stage_images().stretch, &detector.stage_images().edges, &det, centre);
-                    overlay::save(&img, &dir.join(format!("{st}.overlay.png")))?;
-                }
-                match format {
-                    Format::Json => writeln!(out, "{rec}")?,
-                    Format::Text => writeln!(out, "{}", text_line(file, &det))?,
+        // A recording (several frames in one file), or one frame.
+        let tiff = matches!(
+            file.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(),
+            Some("tif" | "tiff")
+        );
+        let recording = if beadtrack_io::recording::is_recording(file) || tiff {
+            match beadtrack_io::open_recording(file, &opts) {
+                Ok(r) if r.format() != "frames" && (r.len() > 1 || !tiff) => Some(r),
+                Ok(_) => None,
+                Err(e) => {
+                    failed += 1;
+                    frames += 1;
+                    error_line(&mut out, file, None, &anyhow::Error::from(e))?;
+                    continue;
                 }
             }
-            Err(e) => {
-                failed += 1;
-                eprintln!("beadtrack: error: {e:#}");
-                match format {
-                    Format::Json => writeln!(
-                        out,
-                        "{}",
-                        json!({ "file": file.display().to_string(), "found": false, "error": format!("{e:#}") })
-                    )?,
-                    Format::Text => writeln!(out, "{}: error: {e:#}", file.display())?,
+        } else {
+            None
+        };
+        let n = recording.as_ref().map_or(1, |r| r.len());
+        let mut recording = recording;
+        for k in 0..n {
+            frames += 1;
+            let (index, stem) = match &recording {
+                Some(_) => (Some(k), format!("{st}_f{k:05}")),
+                None => (None, st.clone()),
+            };
+            let read = match recording.as_mut() {
+                Some(r) => r.read(k).map(|f| (f.frame, f.timestamp_s)),
+                None => beadtrack_io::read_frame(file).map(|f| (f, None)),
+            };
+            let outcome = read.map_err(anyhow::Error::from).and_then(|(frame, ts)| {
+                let det = if want_images { detector.detect_with_stages(&frame) } else { detector.detect(&frame) }
+                    .with_context(|| match index {
+                        Some(k) => format!("{} frame {k}", file.display()),
+                        None => format!("{}", file.display()),
+                    })?;
+                Ok((frame, ts, det))
+            });
+            match outcome {
+                Ok((frame, ts, det)) => {
+                    found += usize::from(det.found);
+                    let mut rec = record(file, &frame, &det);
+                    if let Some(k) = index {
+                        rec["frame"] = json!(k);
+                        if let Some(t) = ts {
+                            rec["timestamp_s"] = json!(t);
+                        }
+                    }
+                    if let Some(dir) = &args.stages {
+                        let written = write_stages(dir, &stem, &detector)?;
+                        let map: serde_json::Map<String, Value> =
+                            written.into_iter().map(|(k, p)| (k.to_string(), json!(p.display().to_string()))).collect();
+                        rec["stages"] = Value::Object(map);
+                    }
+                    if let Some(dir) = &args.overlay {
+                        let centre = beadtrack_core::Point2::new(
+                            (frame.width() as f64 - 1.0) / 2.0 - det.roi.x as f64,
+                            (frame.height() as f64 - 1.0) / 2.0 - det.roi.y as f64,
+                        );
+                        let img = overlay::render(
+                            &detector.stage_images().stretch,
+                            &detector.stage_images().edges,
+                            &det,
+                            centre,
+                        );
+                        overlay::save(&img, &dir.join(format!("{stem}.overlay.png")))?;
+                    }
+                    match format {
+                        Format::Json => writeln!(out, "{rec}")?,
+                        Format::Text => {
+                            let name = match index {
+                                Some(k) => PathBuf::from(format!("{}#{k}", file.display())),
+                                None => file.clone(),
+                            };
+                            writeln!(out, "{}", text_line(&name, &det))?
+                        }
+                    }
+                }
+                Err(e) => {
+                    failed += 1;
+                    error_line(&mut out, file, index, &e)?;
                 }
             }
         }
     }
     out.flush()?;
-    eprintln!("beadtrack: {} frames, bead found in {}, {} failed (see the error lines)", files.len(), found, failed);
+    eprintln!("beadtrack: {frames} frames, bead found in {found}, {failed} failed (see the error lines)");
     Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }

@@ -223,3 +223,22 @@ fn bench_json_has_a_results_array_with_every_stage() {
     }
     assert!(results.iter().any(|r| r["stage"] == "median"));
 }
+
+#[test]
+fn recordings_give_a_line_per_frame_and_errors_name_the_file() {
+    let out =
+        beadtrack(&["detect", "data/ir/PyradiSampleLWIR.ptw", "data/ir/rec.sfmov", "data/golden/mat/stack_u16.mat"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 100 + 35 + 3);
+    assert_eq!(lines[0]["frame"], 0);
+    assert_eq!(lines[99]["frame"], 99);
+    assert_eq!((lines[0]["width"].as_u64(), lines[0]["height"].as_u64()), (Some(75), Some(68)));
+    assert_eq!((lines[100]["width"].as_u64(), lines[100]["sample"].as_str()), (Some(160), Some("f32")));
+    assert_eq!(lines[137]["frame"], 2);
+    let out = beadtrack(&["detect", "data/golden/mat/complex.mat"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stdout);
+    assert!(err.contains("complex.mat") && err.contains("complex"), "{err}");
+}
