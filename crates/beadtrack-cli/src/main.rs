@@ -2,6 +2,7 @@
 
 mod bench;
 mod detect;
+mod measure;
 mod overlay;
 mod sim;
 mod track;
@@ -58,7 +59,9 @@ enum Command {
     Replay(track::ReplayArgs),
     /// Make a pixel <-> mm calibration (scale, axes, camera offset).
     Calibrate(track::CalibrateArgs),
-    /// Detect the bead in frames (PNG/TIFF, 8/16-bit or float) and print JSON Lines.
+    /// Measure offsets from annotated frames (two points on the bead axis), as in thesis section 3.2.
+    Measure(measure::MeasureArgs),
+    /// Detect the bead in frames or recordings (PNG, TIFF, .ptw, .sfmov, .mat) and print JSON Lines.
     Detect(detect::DetectArgs),
     /// Time every stage on synthetic or given frames; optionally beside OpenCV.
     Bench(bench::BenchArgs),
@@ -94,6 +97,7 @@ fn main() -> ExitCode {
             Some(Command::Eval(a)) => track::eval(a),
             Some(Command::Replay(a)) => track::replay(a),
             Some(Command::Calibrate(a)) => track::calibrate(a),
+            Some(Command::Measure(a)) => measure::run(a),
             Some(Command::Detect(a)) => detect::run(a),
             Some(Command::Bench(a)) => bench::run(a),
             Some(Command::Scenarios { show }) => sim::list(show),

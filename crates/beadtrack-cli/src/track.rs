@@ -599,25 +599,35 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
 
 /// The offset per image of every run of a scenario (Appendix A's graphs).
 fn plot_offsets(path: &Path, name: &str, runs: &[&Summary]) -> Result<()> {
+    let labels: Vec<String> = runs.iter().map(|r| format!("{:?} seed {}", r.tracker, r.seed).to_lowercase()).collect();
+    let series: Vec<(&str, &[f64])> = labels.iter().zip(runs).map(|(l, r)| (l.as_str(), &r.offsets_mm[..])).collect();
+    plot_series(path, &format!("{name}: offset per image"), &series)
+}
+
+/// An SVG line plot of offsets (mm) per image, one line per series.
+pub(crate) fn plot_series(path: &Path, title: &str, series: &[(&str, &[f64])]) -> Result<()> {
     use plotters::prelude::*;
-    let max_n = runs.iter().map(|r| r.offsets_mm.len()).max().unwrap_or(1).max(2);
-    let max_y = runs.iter().flat_map(|r| r.offsets_mm.iter().copied()).filter(|v| v.is_finite()).fold(1.0, f64::max);
+    let max_n = series.iter().map(|s| s.1.len()).max().unwrap_or(1).max(2);
+    let max_y = series.iter().flat_map(|s| s.1.iter().copied()).filter(|v| v.is_finite()).fold(1.0, f64::max);
     let root = SVGBackend::new(path, (720, 360)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{name}: offset per image"), ("sans-serif", 18))
+        .caption(title, ("sans-serif", 18))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(50)
         .build_cartesian_2d(0usize..max_n, 0.0..max_y * 1.05)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     chart.configure_mesh().x_desc("image").y_desc("offset (mm)").draw().map_err(|e| anyhow::anyhow!("{e}"))?;
-    for (k, r) in runs.iter().enumerate() {
+    for (k, (label, values)) in series.iter().enumerate() {
         let color = Palette99::pick(k).to_rgba();
         chart
-            .draw_series(LineSeries::new(r.offsets_mm.iter().enumerate().map(|(i, &v)| (i, v)), color.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                values.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, &v)| (i, v)),
+                color.stroke_width(2),
+            ))
             .map_err(|e| anyhow::anyhow!("{e}"))?
-            .label(format!("{:?} seed {}", r.tracker, r.seed).to_lowercase())
+            .label(label.to_string())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], color));
     }
     chart

@@ -200,3 +200,34 @@ fn calibrate_writes_a_usable_calibration() {
     let out = beadtrack(&["calibrate", "--lines", "0:1"]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn measure_reproduces_a_hand_computed_distance() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cal = tmp.path().join("c.toml");
+    let out = beadtrack(&["calibrate", "--mm-per-px", "0.1", "-o", cal.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // 320 x 256: the centre (159.5, 127.5) is 32 / sqrt(2) px from y = x, and 0 px from x = 159.5.
+    let marks = tmp.path().join("m.csv");
+    std::fs::write(&marks, "frame,x1_px,y1_px,x2_px,y2_px\n0,0,0,10,10\n1,159.5,0,159.5,255\n").unwrap();
+    let dir = tmp.path().join("out");
+    let args = ["measure", "--annotations", marks.to_str().unwrap(), "--calibration", cal.to_str().unwrap()];
+    let s = ok_json(&beadtrack(&[&args[..], &["--json", "--out", dir.to_str().unwrap()]].concat()));
+    let want = 32.0 / 2f64.sqrt() * 0.1 / 2.0;
+    assert!((s["mean_offset_mm"].as_f64().unwrap() - want).abs() < 1e-9, "{s}");
+    assert!((s["offsets_mm"][0]["offset_mm"].as_f64().unwrap() - 2.0 * want).abs() < 1e-9, "{s}");
+    assert!(dir.join("measure.csv").exists() && dir.join("measure.svg").exists());
+    // The image size from a recording: 160 x 128, centre (79.5, 63.5).
+    std::fs::write(&marks, "frame,x1_px,y1_px,x2_px,y2_px\n34,0,60.5,159,60.5\n").unwrap();
+    let s = ok_json(&beadtrack(
+        &[&args[..], &["--json", "--out", dir.to_str().unwrap(), "--frames", "data/ir/rec.sfmov"]].concat(),
+    ));
+    assert!((s["max_offset_mm"].as_f64().unwrap() - 0.3).abs() < 1e-9, "{s}");
+    // A frame the recording does not have, and a bad line, are errors.
+    std::fs::write(&marks, "frame,x1_px,y1_px,x2_px,y2_px\n35,0,60.5,159,60.5\n").unwrap();
+    let out = beadtrack(&[&args[..], &["--frames", "data/ir/rec.sfmov"]].concat());
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::write(&marks, "frame,x1_px,y1_px,x2_px,y2_px\n0,1,1,1,1\n").unwrap();
+    let out = beadtrack(&args);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("line 2"), "{}", String::from_utf8_lossy(&out.stderr));
+}

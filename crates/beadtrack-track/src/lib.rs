@@ -13,6 +13,8 @@
 //!   its end (issue #5);
 //! - [`filter`]: the bead's position, heading and curvature carried from
 //!   frame to frame (a Kalman filter), and the robust arc fit it fuses;
+//! - [`measure`]: the thesis's offset measurement from two marked points
+//!   per frame (section 3.2);
 //! - [`run`]: the closed loop over a [`run::FrameSource`], a detector and a
 //!   [`beadtrack_core::RobotLink`], recording every step.
 //!
@@ -21,6 +23,7 @@
 pub mod bead;
 pub mod calibration;
 pub mod filter;
+pub mod measure;
 pub mod run;
 pub mod thesis;
 
