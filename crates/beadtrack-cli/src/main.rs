@@ -1,6 +1,7 @@
 //! `beadtrack`: weld bead detection and tracking from infrared (or any grey) frames.
 
 mod bench;
+mod convert;
 mod detect;
 mod measure;
 mod overlay;
@@ -63,6 +64,8 @@ enum Command {
     Measure(measure::MeasureArgs),
     /// Detect the bead in frames or recordings (PNG, TIFF, .ptw, .sfmov, .mat) and print JSON Lines.
     Detect(detect::DetectArgs),
+    /// Convert a recording or frame folder to PNGs, a multi-page TIFF or a MATLAB .mat file.
+    Convert(convert::ConvertArgs),
     /// Time every stage on synthetic or given frames; optionally beside OpenCV.
     Bench(bench::BenchArgs),
     /// List the built-in simulated plates (scenarios), or print one as TOML.
@@ -100,6 +103,7 @@ fn main() -> ExitCode {
             Some(Command::Measure(a)) => measure::run(a),
             Some(Command::Detect(a)) => detect::run(a),
             Some(Command::Bench(a)) => bench::run(a),
+            Some(Command::Convert(a)) => convert::run(a),
             Some(Command::Scenarios { show }) => sim::list(show),
             Some(Command::Render(a)) => sim::render(a),
             None => {

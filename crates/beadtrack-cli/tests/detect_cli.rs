@@ -242,3 +242,26 @@ fn recordings_give_a_line_per_frame_and_errors_name_the_file() {
     let err = String::from_utf8_lossy(&out.stdout);
     assert!(err.contains("complex.mat") && err.contains("complex"), "{err}");
 }
+
+#[test]
+fn convert_writes_what_detect_reads_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mat = tmp.path().join("rec.mat");
+    let out = beadtrack(&["convert", "data/ir/rec.sfmov", "-o", mat.to_str().unwrap(), "--frames", "4"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = beadtrack(&["detect", mat.to_str().unwrap()]);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 4);
+    // Float frames to PNG need a scale.
+    let png = tmp.path().join("png");
+    let out = beadtrack(&["convert", "data/ir/rec.sfmov", "-o", png.to_str().unwrap(), "--frames", "2"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("scale"));
+    let out =
+        beadtrack(&["convert", "data/ir/rec.sfmov", "-o", png.to_str().unwrap(), "--frames", "2", "--scale", "1000"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let truth = std::fs::read(repo().join("data/ir/rec.sfmov.frame0.png")).unwrap();
+    let ours = beadtrack_io::read_frame(&png.join("frame_00000.png")).unwrap();
+    let want = beadtrack_io::read_frame(&repo().join("data/ir/rec.sfmov.frame0.png")).unwrap();
+    assert!(!truth.is_empty());
+    assert_eq!(ours, want, "degrees C x 1000 is the ground-truth PNG");
+}

@@ -17,8 +17,10 @@ use std::path::{Path, PathBuf};
 
 use beadtrack_core::{AnyFrame, Frame, FrameError};
 
+pub mod export;
 pub mod recording;
 
+pub use export::{write_mat, write_png_folder, write_tiff_stack};
 pub use recording::{OpenOptions, RecordedFrame, Recording, open_recording};
 
 /// Largest accepted frame side, in pixels.
