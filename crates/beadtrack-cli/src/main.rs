@@ -5,6 +5,7 @@ mod convert;
 mod detect;
 mod measure;
 mod overlay;
+mod plate;
 mod sim;
 mod track;
 

@@ -243,6 +243,7 @@ pub(crate) fn run_job(
   beadtrack track                                    the default plate (seq1a), seed 0
   beadtrack track --scenario seq2a --seed 3 --json
   beadtrack track --scenario-file my-plate.toml --config my-track.toml --out runs/plate7
+  beadtrack track --plate-image plate.png --mm-per-px 0.1 --start 24,50 --heading 0 --truth axis.csv
 
 A run directory holds frames/frame_NNNNN.png (16-bit), log.jsonl (one line per
 frame: pose, detection, decision, command, ground truth), config.toml,
@@ -270,9 +271,38 @@ pub struct TrackArgs {
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Track over a real plate image instead of a simulated plate: the camera
+    /// is a window moving over it (PNG/TIFF, 8- or 16-bit).
+    #[arg(long, value_name = "IMG", conflicts_with_all = ["scenario", "scenario_file"], requires_all = ["mm_per_px", "start"])]
+    plate_image: Option<PathBuf>,
+    /// The plate image's scale (mm per pixel).
+    #[arg(long, value_name = "S")]
+    mm_per_px: Option<f64>,
+    /// Start of the camera centre: X,Y mm from the plate image's top-left corner, x right, y down.
+    #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
+    start: Option<String>,
+    /// Direction of travel at the start, degrees from +x (y down).
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, allow_hyphen_values = true)]
+    heading: f64,
+    /// Camera window on the plate image, WxH pixels.
+    #[arg(long, value_name = "WxH", default_value = "320x256")]
+    camera: String,
+    /// The camera's scale (mm per pixel).
+    #[arg(long, value_name = "S", default_value_t = 0.1)]
+    camera_mm_per_px: f64,
+    /// Gaussian noise added to each camera frame (grey levels of the plate image); 0 = none.
+    #[arg(long, value_name = "SIGMA", default_value_t = 0.0)]
+    noise: f64,
+    /// Ground-truth bead axis for offsets: CSV `x_px,y_px`, one vertex per row, plate-image pixels.
+    #[arg(long, value_name = "FILE", requires = "plate_image")]
+    truth: Option<PathBuf>,
+    /// With --plate-image: write the picture of the plate and the camera's
+    /// path here (default: path.png in the run directory).
+    #[arg(long, value_name = "PNG", requires = "plate_image")]
+    overlay: Option<PathBuf>,
 }
 
-fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
+pub(crate) fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
     let mut dir = base.clone();
     let mut k = 2;
     while dir.exists() {
@@ -285,6 +315,34 @@ fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
 
 /// Runs `beadtrack track`.
 pub fn track(a: TrackArgs) -> Result<ExitCode> {
+    if let Some(image) = &a.plate_image {
+        let cfg = JobConfig::load(a.config.as_deref())?;
+        let parse2 = |s: &str, sep: char, what: &str| -> Result<(f64, f64)> {
+            let (x, y) = s.split_once(sep).with_context(|| format!("{what} `{s}`: expected two numbers"))?;
+            Ok((
+                x.trim().parse().with_context(|| format!("{what} `{s}`"))?,
+                y.trim().parse().with_context(|| format!("{what} `{s}`"))?,
+            ))
+        };
+        let (sx, sy) = parse2(a.start.as_deref().unwrap_or_default(), ',', "--start")?;
+        let (cw, ch) = parse2(&a.camera, 'x', "--camera")?;
+        if !(cw >= 16.0 && ch >= 16.0 && cw <= 8192.0 && ch <= 8192.0 && cw.fract() == 0.0 && ch.fract() == 0.0) {
+            anyhow::bail!("--camera {}: whole pixels, 16..8192 a side", a.camera);
+        }
+        let plate = crate::plate::PlateArgs {
+            image: image.clone(),
+            mm_per_px: a.mm_per_px.unwrap_or(f64::NAN),
+            start_mm: [sx, sy],
+            heading_deg: a.heading,
+            camera: (cw as usize, ch as usize),
+            camera_mm_per_px: a.camera_mm_per_px,
+            noise: a.noise,
+            truth: a.truth.clone(),
+            seed: a.seed,
+            overlay: a.overlay.clone(),
+        };
+        return crate::plate::run(&plate, a.tracker, &cfg, a.out.clone(), a.json);
+    }
     let name = a.scenario.clone().unwrap_or_else(|| DEFAULT_SCENARIO.into());
     let sc = if a.scenario_file.is_some() {
         load_scenario(None, a.scenario_file.as_deref())?

@@ -231,3 +231,68 @@ fn measure_reproduces_a_hand_computed_distance() {
     let out = beadtrack(&args);
     assert!(String::from_utf8_lossy(&out.stderr).contains("line 2"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn a_plate_image_is_tracked_in_closed_loop_and_bad_plates_are_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A 100 x 50 mm plate drawn at 0.1 mm/px, a straight bead from (10, 20) to (90, 30) mm.
+    let sc = tmp.path().join("plate.toml");
+    std::fs::write(
+        &sc,
+        "name = \"p\"\ndescription = \"d\"\n[plate]\nwidth_mm = 100.0\nheight_mm = 50.0\n\
+         [[beads]]\npath = { kind = \"line\", from = [10.0, 20.0], to = [90.0, 30.0] }\nwidth_mm = 3.0\n\
+         [lighting]\nlamp_fraction = 0.0\n[camera]\nwidth_px = 1000\nheight_px = 500\n[start]\nx_mm = 50.0\ny_mm = 25.0\n",
+    )
+    .unwrap();
+    let img = tmp.path().join("plate.png");
+    let out = beadtrack(&["render", "--scenario-file", sc.to_str().unwrap(), "-o", img.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The axis in plate pixels: pixel i has its centre at (i + 0.5) 0.1 mm.
+    let truth = tmp.path().join("axis.csv");
+    std::fs::write(&truth, "x_px,y_px\n99.5,199.5\n899.5,299.5\n").unwrap();
+    let dir = tmp.path().join("run");
+    let heading = (10f64).atan2(80.0).to_degrees().to_string();
+    let s = ok_json(&beadtrack(&[
+        "track",
+        "--plate-image",
+        img.to_str().unwrap(),
+        "--mm-per-px",
+        "0.1",
+        "--start",
+        "12,20.5",
+        "--heading",
+        &heading,
+        "--truth",
+        truth.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(s["stop_reason"], "bead_end", "{s}");
+    assert!(s["mean_offset_mm"].as_f64().unwrap() < 0.2, "{s}");
+    assert!(s["end_error_mm"].as_f64().unwrap() < 2.0, "{s}");
+    for f in ["log.jsonl", "summary.json", "config.toml", "path.png", "frames/frame_00000.png"] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    // A plate smaller than the camera window, a start off the plate, a bad truth file.
+    let small = tmp.path().join("small.png");
+    beadtrack_io::write_png_u16(&small, &beadtrack_core::Frame::filled(100, 100, 1000u16)).unwrap();
+    let out = beadtrack(&["track", "--plate-image", small.to_str().unwrap(), "--mm-per-px", "0.1", "--start", "5,5"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("smaller than the camera window"));
+    let out = beadtrack(&["track", "--plate-image", img.to_str().unwrap(), "--mm-per-px", "0.1", "--start", "500,5"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("off the plate"), "{}", String::from_utf8_lossy(&out.stderr));
+    std::fs::write(&truth, "x,y\n1,2\n").unwrap();
+    let out = beadtrack(&[
+        "track",
+        "--plate-image",
+        img.to_str().unwrap(),
+        "--mm-per-px",
+        "0.1",
+        "--start",
+        "12,20",
+        "--truth",
+        truth.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("x_px,y_px"), "{}", String::from_utf8_lossy(&out.stderr));
+}

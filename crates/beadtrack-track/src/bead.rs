@@ -337,6 +337,8 @@ pub struct BeadTracker {
     frontier: Option<[f64; 2]>,
     /// Where the bead was last lost: losing it there again ends the search.
     lost_at: Option<[f64; 2]>,
+    /// The direction to go on the first frame, when the caller knows it.
+    initial_heading_rad: Option<f64>,
     /// Moves sent that the reported pose does not show yet (a lagging robot).
     pending: std::collections::VecDeque<([f64; 2], usize)>,
     last_pose: Option<[f64; 2]>,
@@ -371,6 +373,7 @@ impl BeadTracker {
             last_good: None,
             lost_at: None,
             frontier: None,
+            initial_heading_rad: None,
             pending: std::collections::VecDeque::new(),
             last_pose: None,
             expected: [0.0, 0.0],
@@ -383,6 +386,14 @@ impl BeadTracker {
         let Some(frontier) = self.search.as_ref().map(|s| s.frontier) else { return true };
         let (s_front, _) = arc.locate(frontier);
         r.samples.iter().any(|s| arc.locate(s.mm).0 > s_front + self.cfg.end_confirm_mm)
+    }
+
+    /// Sets the direction of travel on the first frame (degrees in the
+    /// workobject, from +x towards +y); by default the bead's end nearest the
+    /// image border is ahead (the camera starts at the bead's start).
+    pub fn with_initial_heading(mut self, heading_deg: f64) -> BeadTracker {
+        self.initial_heading_rad = heading_deg.is_finite().then(|| heading_deg.to_radians());
+        self
     }
 
     /// Whether the next frame may need the bead mask: the first frame, and
@@ -412,8 +423,10 @@ impl BeadTracker {
         let slice_mm = self.cfg.slice_px * m;
         let width_px = self.width_mm / m;
         let tol = self.cfg.width_tolerance;
-        let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
         let reach = (view.w.hypot(view.h) * m) * 0.75;
+        // Ridges of the right width, per slice: (s, point, normal, candidates).
+        type Candidate = (f64, f64, f64, f64, f64);
+        let mut slices: Vec<(f64, [f64; 2], [f64; 2], Vec<Candidate>)> = Vec::new();
         let mut r = Reading::default();
         // Slices along a circle stop half-way round it, either way.
         let k_abs = arc.curvature_per_mm.abs();
@@ -437,7 +450,7 @@ impl BeadTracker {
             let n = (((half_mm / m) + 1.5 * width_px) / step + 4.0).ceil() as usize;
             sample_line(img, px.sub(view.roi), npx, n, step, &mut self.line);
             let found = features(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile);
-            let mut ridges: Vec<(f64, f64, f64, f64, f64)> = Vec::new();
+            let mut ridges: Vec<Candidate> = Vec::new();
             for f in &found {
                 let off_mm = (f.position - n as f64) * step * m;
                 if off_mm.abs() > half_mm {
@@ -449,14 +462,30 @@ impl BeadTracker {
                         let wmm = f.width * step * m;
                         if !(wmm <= self.width_mm * tol && wmm >= self.width_mm / tol) {
                             r.width_rejected += 1;
-                        } else if f.contrast < min_contrast {
-                            r.contrast_rejected += 1;
                         } else {
                             ridges.push((off_mm, wmm, f.contrast, f.top, f.base));
                         }
                     }
                 }
             }
+            slices.push((s, p, normal, ridges));
+        }
+        // The contrast a ridge needs: a fraction of the learned contrast, or
+        // of this frame's typical ridge when the whole frame is fainter (the
+        // global stretch changes when a dark zone enters the view).
+        let mut all: Vec<f64> = slices.iter().flat_map(|x| x.3.iter().map(|c| c.2)).collect();
+        let frame_typical = if all.is_empty() {
+            f64::INFINITY
+        } else {
+            all.sort_by(f64::total_cmp);
+            all[all.len() / 2]
+        };
+        let reference = if self.contrast.is_finite() { self.contrast.min(frame_typical) } else { frame_typical };
+        let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * reference);
+        for (_s, p, normal, mut ridges) in slices {
+            let before = ridges.len();
+            ridges.retain(|c| c.2 >= min_contrast);
+            r.contrast_rejected += before - ridges.len();
             if ridges.len() > 1 {
                 r.several += 1;
             }
@@ -761,7 +790,7 @@ impl BeadTracker {
             }
         }
         if reading.is_none() && (self.filter.is_none() || self.search.is_some()) {
-            let prefer = self.filter.as_ref().map(|f| f.arc.heading_rad);
+            let prefer = self.filter.as_ref().map(|f| f.arc.heading_rad).or(self.initial_heading_rad);
             if let Some((arc, r)) = self.acquire(stages, &view, prefer) {
                 if self.beyond_frontier(&arc, &r) {
                     reading = Some((arc, r));
