@@ -424,9 +424,10 @@ impl BeadTracker {
         let width_px = self.width_mm / m;
         let tol = self.cfg.width_tolerance;
         let reach = (view.w.hypot(view.h) * m) * 0.75;
-        // Ridges of the right width, per slice: (s, point, normal, candidates).
+        // Ridges of the right width, per slice: (offset mm, width mm, contrast, top, base).
         type Candidate = (f64, f64, f64, f64, f64);
-        let mut slices: Vec<(f64, [f64; 2], [f64; 2], Vec<Candidate>)> = Vec::new();
+        type Slice = ([f64; 2], [f64; 2], Vec<Candidate>);
+        let mut slices: Vec<Slice> = Vec::new();
         let mut r = Reading::default();
         // Slices along a circle stop half-way round it, either way.
         let k_abs = arc.curvature_per_mm.abs();
@@ -468,12 +469,12 @@ impl BeadTracker {
                     }
                 }
             }
-            slices.push((s, p, normal, ridges));
+            slices.push((p, normal, ridges));
         }
         // The contrast a ridge needs: a fraction of the learned contrast, or
         // of this frame's typical ridge when the whole frame is fainter (the
         // global stretch changes when a dark zone enters the view).
-        let mut all: Vec<f64> = slices.iter().flat_map(|x| x.3.iter().map(|c| c.2)).collect();
+        let mut all: Vec<f64> = slices.iter().flat_map(|x| x.2.iter().map(|c| c.2)).collect();
         let frame_typical = if all.is_empty() {
             f64::INFINITY
         } else {
@@ -482,7 +483,7 @@ impl BeadTracker {
         };
         let reference = if self.contrast.is_finite() { self.contrast.min(frame_typical) } else { frame_typical };
         let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * reference);
-        for (_s, p, normal, mut ridges) in slices {
+        for (p, normal, mut ridges) in slices {
             let before = ridges.len();
             ridges.retain(|c| c.2 >= min_contrast);
             r.contrast_rejected += before - ridges.len();
