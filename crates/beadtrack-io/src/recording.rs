@@ -437,8 +437,11 @@ impl Mat {
         }
         Self::check_elements(path, len)?;
         let file = File::open(path).map_err(|e| io_err(path, e))?;
-        let mat = matfile::MatFile::parse(BufReader::new(file))
-            .map_err(|e| decode_err(path, format!("not a readable MATLAB v5 file: {e:?}")))?;
+        // matfile 0.5 multiplies hostile dimension fields unchecked (an
+        // overflow panic in debug builds): contain it as a decode error.
+        let parsed = std::panic::catch_unwind(move || matfile::MatFile::parse(BufReader::new(file)))
+            .map_err(|_| decode_err(path, "malformed MATLAB data (dimensions overflow)"))?;
+        let mat = parsed.map_err(|e| decode_err(path, format!("not a readable MATLAB v5 file: {e:?}")))?;
         let array = match &opts.mat_var {
             Some(name) => mat.find_by_name(name).ok_or_else(|| {
                 let names: Vec<&str> = mat.arrays().iter().map(|a| a.name()).collect();
@@ -453,7 +456,7 @@ impl Mat {
                 .arrays()
                 .iter()
                 .filter(|a| matches!(a.size().len(), 2 | 3))
-                .max_by_key(|a| a.size().iter().product::<usize>())
+                .max_by_key(|a| a.size().iter().fold(1usize, |p, &d| p.saturating_mul(d)))
                 .ok_or_else(|| decode_err(path, "no 2-D or 3-D numeric array (structs, cells, chars and sparse arrays are not read)"))?,
         };
         let size = array.size().clone();
@@ -472,9 +475,9 @@ impl Mat {
             D::UInt16 { real, .. } => real.len(),
             D::Single { real, .. } => real.len(),
             D::Double { real, .. } => real.len(),
-            _ => h * w * n,
+            _ => h.saturating_mul(w).saturating_mul(n),
         };
-        if count != h * w * n {
+        if Some(count) != h.checked_mul(w).and_then(|p| p.checked_mul(n)) {
             return Err(decode_err(path, format!("`{name}` declares {size:?} but holds {count} values")));
         }
         check_size(path, 0, w, h)?;
