@@ -13,6 +13,7 @@ use clap::Args;
   beadtrack convert data/ir/PyradiSampleLWIR.ptw -o lwir.tiff    one page per frame
   beadtrack convert seq.mat --var img -o frames/                 16-bit PNGs frame_00000.png, ...
   beadtrack convert data/ir/rec.sfmov -o png/ --scale 1000       degrees C x 1000 as 16-bit counts
+  beadtrack convert lwir.ptw --radiometry cam.toml -o lwir_c.mat  counts to degrees C (Planck R, B, F, O)
 
 The output format follows OUTPUT: .mat, .tif/.tiff, or else a folder of PNGs.
 Samples keep their type (uint8, uint16, single, double) in .mat and TIFF;
@@ -39,6 +40,21 @@ pub struct ConvertArgs {
     /// Only the first N frames.
     #[arg(long, value_name = "N")]
     frames: Option<usize>,
+    /// Counts to °C first, with this radiometric calibration (TOML: r, b, f,
+    /// o, emissivity, reflected_c; bare or in a [radiometry] table).
+    #[arg(long, value_name = "FILE")]
+    radiometry: Option<PathBuf>,
+}
+
+/// Loads a radiometric calibration file.
+pub fn load_radiometry(path: &std::path::Path) -> Result<beadtrack_io::radiometry::Radiometry> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let table: toml::Table = toml::from_str(&text).with_context(|| format!("in {}", path.display()))?;
+    let value = table.get("radiometry").cloned().unwrap_or(toml::Value::Table(table));
+    let r: beadtrack_io::radiometry::Radiometry =
+        value.try_into().with_context(|| format!("in {}: not a radiometric calibration", path.display()))?;
+    r.validate().map_err(anyhow::Error::msg).with_context(|| format!("in {}", path.display()))?;
+    Ok(r)
 }
 
 /// Runs `beadtrack convert`.
@@ -48,12 +64,17 @@ pub fn run(a: ConvertArgs) -> Result<ExitCode> {
     {
         bail!("--scale must be a positive number, got {s}");
     }
+    let radiometry = a.radiometry.as_deref().map(load_radiometry).transpose()?;
     let mut rec = beadtrack_io::open_recording(&a.input, &beadtrack_io::OpenOptions { mat_var: a.var.clone() })?;
     let n = a.frames.map_or(rec.len(), |n| n.min(rec.len()));
     let bar = indicatif::ProgressBar::new(n as u64);
     let mut frames = Vec::with_capacity(n);
     for k in 0..n {
-        frames.push(rec.read(k).with_context(|| format!("frame {k}"))?.frame);
+        let f = rec.read(k).with_context(|| format!("frame {k}"))?.frame;
+        frames.push(match &radiometry {
+            Some(r) => beadtrack_core::AnyFrame::F32(r.apply(&f)),
+            None => f,
+        });
         bar.inc(1);
     }
     bar.finish_and_clear();

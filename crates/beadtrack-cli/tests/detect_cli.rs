@@ -265,3 +265,38 @@ fn convert_writes_what_detect_reads_back() {
     assert!(!truth.is_empty());
     assert_eq!(ours, want, "degrees C x 1000 is the ground-truth PNG");
 }
+
+#[test]
+fn convert_turns_counts_into_degrees_with_a_radiometric_calibration() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cam = tmp.path().join("cam.toml");
+    std::fs::write(&cam, "[radiometry]\nr = 16556.0\nb = 1428.0\nf = 1.0\no = -342.0\n").unwrap();
+    let out_mat = tmp.path().join("c.mat");
+    let out = beadtrack(&[
+        "convert",
+        "data/ir/PyradiSampleLWIR.ptw",
+        "--radiometry",
+        cam.to_str().unwrap(),
+        "--frames",
+        "1",
+        "-o",
+        out_mat.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut r = beadtrack_io::open_recording(&out_mat, &beadtrack_io::OpenOptions::default()).unwrap();
+    let beadtrack_core::AnyFrame::F32(f) = r.read(0).unwrap().frame else { panic!("°C as single") };
+    // px[0, 0] = 5793 counts (data/ir/README.md): T = B / ln(R / (S - O) + F) - 273.15.
+    let want = 1428.0 / (16556.0f64 / (5793.0 + 342.0) + 1.0).ln() - 273.15;
+    assert!((f64::from(f.get(0, 0).unwrap()) - want).abs() < 1e-3, "{:?} vs {want}", f.get(0, 0));
+    std::fs::write(&cam, "r = 16556.0\nb = 1428.0\nf = 1.0\no = -342.0\nemissivity = 1.5\n").unwrap();
+    let out = beadtrack(&[
+        "convert",
+        "data/ir/PyradiSampleLWIR.ptw",
+        "--radiometry",
+        cam.to_str().unwrap(),
+        "-o",
+        out_mat.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("emissivity"));
+}

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use beadtrack_core::{AnyFrame, Frame, FrameError};
 
 pub mod export;
+pub mod radiometry;
 pub mod recording;
 
 pub use export::{write_mat, write_png_folder, write_tiff_stack};
