@@ -24,10 +24,13 @@ beadtrack finds the weld bead in each frame with the pipeline of the thesis
 \"Weld bead tracking by use of an infrared vision system\" (2014, chapter 4):
 crop, contrast stretch, median filter, Otsu, morphology, Canny, then the
 convex hull and a minimum-area rectangle (general mode) or Hough lines
-(straight mode). It decides where the camera goes next (the thesis's push
-tracker, or beadtrack's centreline tracker), moves the robot, and records
-every frame with its pose. A built-in simulator (plates, beads, lamp, IR
-camera, robot) gives ground truth, so every figure can be measured.";
+(straight mode). It decides where the camera goes next (beadtrack's own
+tracker, the default: profiles across the predicted bead axis, a Kalman
+filter, jump gating, lost-bead search, a stop at the bead's end; or the
+thesis's push tracker), moves the robot, and records every frame with its
+pose. It reads IR recordings (.ptw, .sfmov, .mat, TIFF stacks). A built-in
+simulator (plates, beads, lamp, IR camera, robot) gives ground truth, so
+every figure can be measured.";
 
 const AFTER_HELP: &str = "Examples:
   beadtrack track                                   track the default simulated plate, with a report
@@ -38,7 +41,12 @@ const AFTER_HELP: &str = "Examples:
   beadtrack detect --config my.toml frames/
   beadtrack bench --json                            per-stage timings
   beadtrack scenarios                               the simulated plates
-  beadtrack render --scenario seq2a -o frame.png    a simulated frame and its ground truth";
+  beadtrack render --scenario seq2a -o frame.png    a simulated frame and its ground truth
+  beadtrack detect --format text rec.sfmov          a FLIR recording (.ptw, .sfmov, .mat, TIFF stacks)
+  beadtrack convert rec.ptw -o rec.mat              a recording for MATLAB or scipy
+  beadtrack measure --annotations m.csv --calibration c.toml   offsets from marked frames (3.2)
+  beadtrack track --plate-image plate.png --mm-per-px 0.1 --start 17,54 --heading -29
+                                                    the closed loop over a picture of a plate";
 
 #[derive(Debug, Parser)]
 #[command(name = "beadtrack", version, about = ABOUT, after_help = AFTER_HELP)]
