@@ -61,7 +61,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Track a bead on a simulated plate in closed loop (the main job) and record the run.
+    /// Track a bead in closed loop on a simulated plate (the main job) or a plate picture, and record the run.
     Track(track::TrackArgs),
     /// Evaluate the tracker on every built-in scenario, as in thesis chapter 5.
     Eval(track::EvalArgs),
