@@ -157,30 +157,6 @@ fn read_truth(path: &Path, mm_per_px: f64) -> Result<Vec<[f64; 2]>> {
     Ok(out)
 }
 
-/// Distance from `p` to the polyline, and the distance from the polyline's
-/// end to the point nearest `p` along it.
-fn to_polyline(p: [f64; 2], line: &[[f64; 2]]) -> (f64, f64) {
-    let mut best = (f64::INFINITY, 0.0);
-    let total: f64 = line.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1])).sum();
-    let mut along = 0.0;
-    for w in line.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        let ab = [b[0] - a[0], b[1] - a[1]];
-        let len = ab[0].hypot(ab[1]);
-        let t = if len > 0.0 {
-            (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / (len * len)).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let d = (p[0] - a[0] - t * ab[0]).hypot(p[1] - a[1] - t * ab[1]);
-        if d < best.0 {
-            best = (d, total - along - t * len);
-        }
-        along += len;
-    }
-    best
-}
-
 /// Runs the closed loop on a plate image and writes the run directory.
 pub fn run(p: &PlateArgs, kind: TrackerArg, cfg: &JobConfig, out: Option<PathBuf>, json_out: bool) -> Result<ExitCode> {
     for (name, v) in [("--mm-per-px", p.mm_per_px), ("--camera-mm-per-px", p.camera_mm_per_px)] {
@@ -214,6 +190,8 @@ pub fn run(p: &PlateArgs, kind: TrackerArg, cfg: &JobConfig, out: Option<PathBuf
         bail!("--start {sx},{sy} mm is off the plate image (0..{pw_mm:.1} x 0..{ph_mm:.1} mm)");
     }
     let truth = p.truth.as_deref().map(|t| read_truth(t, p.mm_per_px)).transpose()?;
+    // The simulator's exact nearest-point queries on the true axis.
+    let axis = truth.clone().map(|points| beadtrack_sim::path::PathSpec::Polyline { points }.build());
     let calibration = cfg.calibration.clone().unwrap_or_else(|| Calibration::with_scale(p.camera_mm_per_px));
     calibration.validate()?;
     let mut detector = Detector::new(kind.detect_config(cfg)).context("invalid detection config")?;
@@ -259,14 +237,17 @@ pub fn run(p: &PlateArgs, kind: TrackerArg, cfg: &JobConfig, out: Option<PathBuf
             beadtrack_io::write_png_u16(&frames_dir.join(format!("frame_{:05}.png", step.index)), f)
                 .map_err(|e| e.to_string())?;
         }
-        let t = truth.as_ref().map(|line| to_polyline([step.pose.x_mm, step.pose.y_mm], line));
-        if let (Some((d, _)), Some(line)) = (t, truth.as_ref()) {
+        let t = axis.as_ref().map(|a| {
+            let n = a.nearest([step.pose.x_mm, step.pose.y_mm]);
+            let end = a.point_at(a.length_mm());
+            (n.distance_mm, a.length_mm() - n.s_mm, (step.pose.x_mm - end[0]).hypot(step.pose.y_mm - end[1]))
+        });
+        if let Some((d, _, e)) = t {
             offsets.push(d);
-            let end = line[line.len() - 1];
-            to_end = (step.pose.x_mm - end[0]).hypot(step.pose.y_mm - end[1]);
+            to_end = e;
         }
         poses.push([step.pose.x_mm, step.pose.y_mm]);
-        let truth_json = t.map(|(d, e)| json!({ "offset_mm": d, "distance_to_end_mm": e }));
+        let truth_json = t.map(|(d, e, _)| json!({ "offset_mm": d, "distance_to_end_mm": e }));
         writeln!(log, "{}", json!({ "step": step, "truth": truth_json }))
             .and_then(|_| log.flush())
             .map_err(|e| e.to_string())

@@ -9,8 +9,6 @@ use beadtrack_io::{OpenOptions, open_recording, write_mat, write_png_folder, wri
 fn stacks() -> Vec<Vec<AnyFrame>> {
     let (w, h) = (7, 5);
     let v = |x: usize, y: usize, k: usize| (x + 10 * y + 100 * k) as f64;
-    let make = |f: &dyn Fn(f64) -> AnyFrame| -> Vec<AnyFrame> { (0..3).map(|k| f(k as f64)).collect() };
-    let _ = make;
     let mut out = Vec::new();
     out.push(
         (0..3)

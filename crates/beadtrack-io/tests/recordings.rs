@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use beadtrack_core::AnyFrame;
-use beadtrack_io::{FrameIoError, OpenOptions, open_recording, read_frame};
+use beadtrack_io::{OpenOptions, open_recording, read_frame};
 
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data").join(name)
@@ -200,5 +200,4 @@ fn a_folder_is_its_frames_in_natural_order() {
     assert_eq!(r.len(), 3);
     let order: Vec<f64> = (0..3).map(|k| mean_u16(&r.read(k).unwrap().frame)).collect();
     assert_eq!(order, vec![1.0, 2.0, 10.0]);
-    let _ = FrameIoError::Format { path: PathBuf::new(), offset: 0, message: String::new() };
 }

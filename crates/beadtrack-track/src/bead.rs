@@ -259,8 +259,6 @@ struct Reading {
     width_rejected: usize,
     contrast_rejected: usize,
     steps: usize,
-    /// Ridge count per profile was above 1 somewhere.
-    several: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -487,9 +485,6 @@ impl BeadTracker {
             let before = ridges.len();
             ridges.retain(|c| c.2 >= min_contrast);
             r.contrast_rejected += before - ridges.len();
-            if ridges.len() > 1 {
-                r.several += 1;
-            }
             // Offsets are along the image normal, which is the arc's left normal.
             let chosen = match self.cfg.policy {
                 BeadPolicy::History => ridges.iter().copied().min_by(|a, b| a.0.abs().total_cmp(&b.0.abs())),
@@ -545,7 +540,7 @@ impl BeadTracker {
         let reference = Arc { origin_mm: nearest, heading_rad: heading, curvature_per_mm: 0.0 };
         let mm: Vec<[f64; 2]> = pts.iter().map(|p| p.1).collect();
         let fit = fit_arc(&reference, &mm, 0.0, self.cfg.filter.sample_sigma_mm, self.cfg.curvature_span_mm)?;
-        let arc = fitted(&reference, &fit.state);
+        let arc = reference.shifted(fit.state[0], fit.state[1], fit.state[2]);
         let (s0, _) = arc.locate(here);
         let arc = Arc { origin_mm: arc.point_at(s0), heading_rad: arc.heading_at(s0), ..arc };
         // The mask's width is the prior until profiles measure it.
@@ -977,16 +972,6 @@ impl BeadTracker {
             s += step;
         }
         s_max
-    }
-}
-
-/// `reference` shifted, turned and bent by a fit's state.
-fn fitted(reference: &Arc, x: &nalgebra::Vector3<f64>) -> Arc {
-    let n = reference.normal_at(0.0);
-    Arc {
-        origin_mm: [reference.origin_mm[0] + x[0] * n[0], reference.origin_mm[1] + x[0] * n[1]],
-        heading_rad: reference.heading_rad + x[1],
-        curvature_per_mm: x[2],
     }
 }
 

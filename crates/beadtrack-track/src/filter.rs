@@ -74,6 +74,17 @@ impl Arc {
         [-sn, c]
     }
 
+    /// This arc with its start moved `d` mm to the left, turned by `phi`
+    /// rad, and with curvature `kappa`.
+    pub fn shifted(&self, d: f64, phi: f64, kappa: f64) -> Arc {
+        let n = self.normal_at(0.0);
+        Arc {
+            origin_mm: [self.origin_mm[0] + d * n[0], self.origin_mm[1] + d * n[1]],
+            heading_rad: self.heading_rad + phi,
+            curvature_per_mm: kappa,
+        }
+    }
+
     /// Arc length to the point of the arc nearest `p`, and the signed
     /// distance of `p` from the arc (positive to the left).
     pub fn locate(&self, p: [f64; 2]) -> (f64, f64) {
@@ -96,13 +107,7 @@ impl Arc {
 /// Signed lateral residual of `p` from the arc `reference` shifted by
 /// `d` mm to its left, turned by `phi` rad and bent to `kappa`.
 fn residual(reference: &Arc, p: [f64; 2], x: &Vector3<f64>) -> f64 {
-    let n = reference.normal_at(0.0);
-    let arc = Arc {
-        origin_mm: [reference.origin_mm[0] + x[0] * n[0], reference.origin_mm[1] + x[0] * n[1]],
-        heading_rad: reference.heading_rad + x[1],
-        curvature_per_mm: x[2],
-    };
-    arc.locate(p).1
+    reference.shifted(x[0], x[1], x[2]).locate(p).1
 }
 
 /// A robust fit of an arc to `points` about `reference`: the shift, turn
@@ -315,12 +320,7 @@ impl BeadFilter {
         if !x.iter().all(|v| v.is_finite()) {
             return;
         }
-        let n = self.arc.normal_at(0.0);
-        self.arc = Arc {
-            origin_mm: [self.arc.origin_mm[0] + x[0] * n[0], self.arc.origin_mm[1] + x[0] * n[1]],
-            heading_rad: self.arc.heading_rad + x[1],
-            curvature_per_mm: self.arc.curvature_per_mm + x[2],
-        };
+        self.arc = self.arc.shifted(x[0], x[1], self.arc.curvature_per_mm + x[2]);
     }
 }
 
