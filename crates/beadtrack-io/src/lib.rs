@@ -18,6 +18,8 @@ use std::path::{Path, PathBuf};
 use beadtrack_core::{AnyFrame, Frame, FrameError};
 
 pub mod export;
+#[cfg(feature = "mat73")]
+mod mat73;
 pub mod radiometry;
 pub mod recording;
 

@@ -7,6 +7,7 @@
 //! | Cedip/FLIR `.ptw` | bytes 0..3 `CED` | u16 counts |
 //! | FLIR ResearchIR `.sfmov` | a `Key Value` text header ending in a `DATA` line | f32 (°C) or u16 |
 //! | MATLAB `.mat` v5 | text header `MATLAB 5.0 MAT-file` | uint8, uint16, single, double; H×W or H×W×N |
+//! | MATLAB `.mat` v7.3 (feature `mat73`) | text header `MATLAB 7.3 MAT-file`, then HDF5 | as v5 |
 //! | multi-page TIFF | `II*\0` or `MM\0*` | as [`crate::read_frame`], one frame per page |
 //! | a folder of PNG/TIFF frames, or one such file | | one frame per file, natural order |
 //!
@@ -92,9 +93,14 @@ pub fn open_recording(path: &Path, opts: &OpenOptions) -> Result<Box<dyn Recordi
         return Ok(Box::new(Mat::open(path, opts)?));
     }
     if head.starts_with(b"MATLAB 7.3 MAT-file") {
+        #[cfg(feature = "mat73")]
+        return Ok(Box::new(crate::mat73::Mat73::open(path, opts)?));
+        #[cfg(not(feature = "mat73"))]
         return Err(FrameIoError::Unsupported {
             path: path.to_path_buf(),
-            what: "MATLAB v7.3 (HDF5) files; save with `save(..., '-v7')` or use scipy.io.savemat".into(),
+            what: "MATLAB v7.3 (HDF5) files in this build; rebuild with `--features mat73` (needs libhdf5-dev), \
+                   or save with `save(..., '-v7')`"
+                .into(),
         });
     }
     if head.starts_with(b"II*\0") || head.starts_with(b"MM\0*") {
@@ -173,7 +179,9 @@ impl Recording for FrameFiles {
 /// Altair wrote (`shared/data/ir/README.md`) and as pyradi's `ryptw`
 /// documents them: main header size (u32 at 11), frame header size (u32 at
 /// 15), frame plus header in 16-bit words (u32 at 19), frames (u32 at 27),
-/// columns (u16 at 377), rows (u16 at 379).
+/// columns (u16 at 377), rows (u16 at 379). Each frame header holds the
+/// time of day it was taken (pyradi's `GetPTWFrameFromFile`): minute at 80,
+/// hour at 81, hundredths at 82, second at 83, thousandths at 160.
 struct Ptw {
     path: PathBuf,
     file: BufReader<File>,
@@ -183,6 +191,20 @@ struct Ptw {
     frames: usize,
     w: usize,
     h: usize,
+    /// Frame 0's time of day, in ms, when its header holds a valid one.
+    t0_ms: Option<i64>,
+}
+
+/// The time of day in a PTW frame header, in ms; `None` when the header is
+/// too short for it or a field is out of range.
+fn ptw_time_of_day_ms(header: &[u8]) -> Option<i64> {
+    let (minute, hour, hundredths, second, thousandths) =
+        (*header.get(80)?, *header.get(81)?, *header.get(82)?, *header.get(83)?, *header.get(160)?);
+    if hour > 23 || minute > 59 || second > 59 || hundredths > 99 || thousandths > 9 {
+        return None;
+    }
+    let s = i64::from(hour) * 3600 + i64::from(minute) * 60 + i64::from(second);
+    Some(s * 1000 + i64::from(hundredths) * 10 + i64::from(thousandths))
 }
 
 impl Ptw {
@@ -221,7 +243,18 @@ impl Ptw {
                 format!("the header declares {frames} frames ({need} bytes); the file ends at byte {len} (truncated)"),
             ));
         }
-        Ok(Ptw { path: path.to_path_buf(), file, main, frame_header, stride, frames, w, h })
+        let mut ptw = Ptw { path: path.to_path_buf(), file, main, frame_header, stride, frames, w, h, t0_ms: None };
+        // A zero time of day in frame 0 means the recorder did not set it.
+        ptw.t0_ms = ptw.time_of_day_ms(0)?.filter(|&t| t > 0);
+        Ok(ptw)
+    }
+
+    fn time_of_day_ms(&mut self, index: usize) -> Result<Option<i64>, FrameIoError> {
+        if self.frame_header < 161 {
+            return Ok(None);
+        }
+        let at = self.main + index as u64 * self.stride;
+        Ok(ptw_time_of_day_ms(&read_at(&mut self.file, &self.path, at, 161)?))
     }
 }
 
@@ -243,7 +276,12 @@ impl Recording for Ptw {
         let bytes = read_at(&mut self.file, &self.path, at, 2 * self.w * self.h)?;
         let px = bytes.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
         let frame = Frame::from_vec(self.w, self.h, px).map_err(|e| decode_err(&self.path, e))?;
-        Ok(RecordedFrame { frame: AnyFrame::U16(frame), timestamp_s: None })
+        // Seconds after frame 0, across midnight if need be.
+        let timestamp_s = match (self.t0_ms, self.time_of_day_ms(index)?) {
+            (Some(t0), Some(t)) => Some((t - t0).rem_euclid(86_400_000) as f64 / 1000.0),
+            _ => None,
+        };
+        Ok(RecordedFrame { frame: AnyFrame::U16(frame), timestamp_s })
     }
 }
 

@@ -34,6 +34,12 @@ fn a_real_ptw_file_reads_as_its_camera_wrote_it() {
     assert!((mean_u16(&first) - 5792.5022).abs() < 1e-3);
     assert!((mean_u16(&r.read(99).unwrap().frame) - 5791.7767).abs() < 1e-3);
     assert!(r.read(100).is_err());
+    // Frame times from the frame headers: this recording kept every third
+    // frame of a 100 Hz camera (acquisition period 10 ms at byte 403), 30 ms apart.
+    for k in 0..100 {
+        let t = r.read(k).unwrap().timestamp_s.unwrap();
+        assert!((t - 0.03 * k as f64).abs() < 1e-9, "frame {k}: {t} s");
+    }
 }
 
 #[test]
@@ -57,6 +63,11 @@ fn a_real_sfmov_file_reads_in_degrees_celsius() {
 
 /// A PTW file from the published layout: `w`×`h`, `n` frames, pixel (x, y) of frame k = x + 10 y + 100 k.
 fn write_ptw(path: &Path, w: usize, h: usize, n: usize, truncate: usize) {
+    write_ptw_timed(path, w, h, n, truncate, 0);
+}
+
+/// As [`write_ptw`], frame k stamped `start_ms + 20 k` ms after midnight (0: no time).
+fn write_ptw_timed(path: &Path, w: usize, h: usize, n: usize, truncate: usize, start_ms: u64) {
     let (main, fh) = (3476usize, 1016usize);
     let stride = fh + 2 * w * h;
     let mut b = vec![0u8; main + n * stride];
@@ -69,6 +80,15 @@ fn write_ptw(path: &Path, w: usize, h: usize, n: usize, truncate: usize) {
     b[377..379].copy_from_slice(&(w as u16).to_le_bytes());
     b[379..381].copy_from_slice(&(h as u16).to_le_bytes());
     for k in 0..n {
+        if start_ms > 0 {
+            let ms = (start_ms + 20 * k as u64) % 86_400_000;
+            let head = &mut b[main + k * stride..];
+            head[80] = (ms / 60_000 % 60) as u8;
+            head[81] = (ms / 3_600_000) as u8;
+            head[82] = (ms % 1000 / 10) as u8;
+            head[83] = (ms / 1000 % 60) as u8;
+            head[160] = (ms % 10) as u8;
+        }
         for y in 0..h {
             for x in 0..w {
                 let at = main + k * stride + fh + 2 * (y * w + x);
@@ -105,6 +125,14 @@ fn ptw_and_sfmov_files_of_other_sizes_read_back() {
     assert_eq!(r.len(), 4);
     let AnyFrame::U16(f) = r.read(3).unwrap().frame else { panic!() };
     assert_eq!((f.width(), f.height(), f.get(12, 6).unwrap()), (13, 7, 12 + 60 + 300));
+    assert_eq!(r.read(3).unwrap().timestamp_s, None, "no time in the headers");
+    // Stamped from 23:59:59.950, so that the times cross midnight.
+    write_ptw_timed(&p, 13, 7, 6, 0, 86_399_950);
+    let mut r = open(&p);
+    for k in 0..6 {
+        let t = r.read(k).unwrap().timestamp_s.unwrap();
+        assert!((t - 0.02 * k as f64).abs() < 1e-9, "frame {k}: {t} s");
+    }
     let p = dir.path().join("a.sfmov");
     write_sfmov(&p, 9, 5, 3, 3);
     let mut r = open(&p);
