@@ -1,0 +1,94 @@
+//! Where the workobject sits in the robot's base frame, and the camera pose
+//! as the controller sees it. beadtrack plans in the workobject frame
+//! (thesis section 3.1: offsets are sent in the workobject frame); a
+//! controller speaks base-frame positions in mm and unit quaternions.
+
+use beadtrack_core::Pose;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// The cell: workobject placement and camera stand-off.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Cell {
+    /// Workobject origin in the base frame, mm.
+    pub workobject_origin_mm: [f64; 3],
+    /// Workobject rotation about the base z axis, degrees.
+    pub workobject_rz_deg: f64,
+    /// Height of the camera's tool point over the plate, mm.
+    pub camera_height_mm: f64,
+}
+
+impl Default for Cell {
+    fn default() -> Self {
+        Cell { workobject_origin_mm: [0.0; 3], workobject_rz_deg: 0.0, camera_height_mm: 300.0 }
+    }
+}
+
+/// A pose in the controller's base frame: position in mm and orientation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BasePose {
+    /// Position, mm.
+    pub pos_mm: Vector3<f64>,
+    /// Orientation of the camera tool (z along the optical axis, pointing down at the plate).
+    pub orient: UnitQuaternion<f64>,
+}
+
+impl Cell {
+    fn workobject(&self) -> Isometry3<f64> {
+        let [x, y, z] = self.workobject_origin_mm;
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.workobject_rz_deg.to_radians()),
+        )
+    }
+
+    /// The camera tool's orientation in the workobject for image rotation `theta_deg`:
+    /// z down at the plate, image columns (tool x) along the heading.
+    fn tool_in_workobject(theta_deg: f64) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta_deg.to_radians())
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    }
+
+    /// The base-frame pose of a workobject pose.
+    pub fn to_base(&self, pose: Pose) -> BasePose {
+        let wobj = self.workobject();
+        let p = wobj * nalgebra::Point3::new(pose.x_mm, pose.y_mm, self.camera_height_mm);
+        BasePose { pos_mm: p.coords, orient: wobj.rotation * Self::tool_in_workobject(pose.theta_deg) }
+    }
+
+    /// The workobject pose of a base-frame pose: the tool point projected on
+    /// the plate, and the heading of the tool's x axis in the plate's plane.
+    pub fn to_workobject(&self, base: &BasePose) -> Pose {
+        let wobj = self.workobject();
+        let p = wobj.inverse() * nalgebra::Point3::from(base.pos_mm);
+        let x_axis = wobj.rotation.inverse() * (base.orient * Vector3::x());
+        Pose::new(p.x, p.y, x_axis.y.atan2(x_axis.x).to_degrees())
+    }
+
+    /// A workobject-frame displacement as a base-frame vector, mm.
+    pub fn vector_to_base(&self, dx_mm: f64, dy_mm: f64) -> Vector3<f64> {
+        self.workobject().rotation * Vector3::new(dx_mm, dy_mm, 0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poses_round_trip_through_the_base_frame() {
+        let cell =
+            Cell { workobject_origin_mm: [800.0, -250.0, 120.0], workobject_rz_deg: 30.0, camera_height_mm: 250.0 };
+        for &(x, y, t) in &[(0.0, 0.0, 0.0), (12.5, -3.0, 45.0), (-100.0, 40.0, -170.0), (5.0, 5.0, 179.0)] {
+            let back = cell.to_workobject(&cell.to_base(Pose::new(x, y, t)));
+            assert!((back.x_mm - x).abs() < 1e-9 && (back.y_mm - y).abs() < 1e-9, "{back:?}");
+            let dt = (back.theta_deg - t + 540.0).rem_euclid(360.0) - 180.0;
+            assert!(dt.abs() < 1e-9, "{back:?}");
+        }
+        // The tool looks down: its z axis is the base's -z.
+        let b = Cell::default().to_base(Pose::new(1.0, 2.0, 0.0));
+        assert!(((b.orient * Vector3::z()) + Vector3::z()).norm() < 1e-12);
+        assert!((b.pos_mm - Vector3::new(1.0, 2.0, 300.0)).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,609 @@
+//! The timing architecture shared by the streaming links (issue #7): the
+//! tracker writes its newest command into one slot, once per frame; a link
+//! thread answers every controller packet at once from that slot, through
+//! the [`Governor`], and records the controller's feedback pose for the
+//! tracker to read. Counters, packet-to-reply latencies and events are kept
+//! for the run log.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use beadtrack_core::{Move, Pose, RobotError, RobotLink};
+use serde::Serialize;
+
+use crate::cell::{BasePose, Cell};
+use crate::governor::{Control, Governor, Output, Safety};
+
+/// The tracker's newest wish, written once per frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Increases with every command.
+    pub seq: u64,
+    /// When the tracker wrote it.
+    pub at: Instant,
+    /// Pose guidance: the camera's target pose, workobject frame.
+    pub target: Pose,
+    /// Path correction: the lateral offset wanted from the programmed path, mm.
+    pub lateral_mm: f64,
+    /// The bead's direction relative to the programmed path, degrees, when known (feed-forward).
+    pub bead_angle_deg: Option<f64>,
+    /// The tracker asks the robot to hold (end of bead, stop).
+    pub hold: bool,
+}
+
+impl Command {
+    /// True when every value is finite.
+    pub fn is_finite(&self) -> bool {
+        self.target.is_finite() && self.lateral_mm.is_finite() && self.bead_angle_deg.is_none_or(f64::is_finite)
+    }
+}
+
+/// Something the run log must show.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinkEvent {
+    /// `malformed`, `stale`, `restart`, `lost`, `watchdog`, `capped`, `clamped`, `rejected`, `late`.
+    pub kind: &'static str,
+    /// What happened.
+    pub message: String,
+    /// Seconds since the link started; set when the event is stored.
+    pub t_s: f64,
+}
+
+impl LinkEvent {
+    fn new(kind: &'static str, message: String) -> LinkEvent {
+        LinkEvent { kind, message, t_s: 0.0 }
+    }
+    /// A rejected command or packet value.
+    pub fn rejected(message: String) -> LinkEvent {
+        Self::new("rejected", message)
+    }
+    /// The watchdog held or released.
+    pub fn watchdog(message: String) -> LinkEvent {
+        Self::new("watchdog", message)
+    }
+    /// A correction reached a cap.
+    pub fn capped(message: String) -> LinkEvent {
+        Self::new("capped", message)
+    }
+    /// A move shortened to the per-frame limit.
+    pub fn clamped(message: String) -> LinkEvent {
+        Self::new("clamped", message)
+    }
+    /// A packet that could not be decoded.
+    pub fn malformed(message: String) -> LinkEvent {
+        Self::new("malformed", message)
+    }
+    /// Any other kind.
+    pub fn other(kind: &'static str, message: String) -> LinkEvent {
+        Self::new(kind, message)
+    }
+}
+
+/// Packet-to-reply latencies in 1 µs buckets up to 100 ms (beyond: the last bucket).
+#[derive(Debug, Clone)]
+pub struct Latency {
+    buckets: Vec<u64>,
+    count: u64,
+    max_us: u64,
+}
+
+impl Default for Latency {
+    fn default() -> Self {
+        Latency { buckets: vec![0; 100_001], count: 0, max_us: 0 }
+    }
+}
+
+/// A latency summary, µs.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct LatencySummary {
+    /// Samples.
+    pub count: u64,
+    /// Median.
+    pub p50_us: u64,
+    /// 99th percentile.
+    pub p99_us: u64,
+    /// Largest.
+    pub max_us: u64,
+}
+
+impl Latency {
+    /// Adds one sample.
+    pub fn record(&mut self, d: Duration) {
+        let us = u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
+        let i = usize::try_from(us).unwrap_or(usize::MAX).min(self.buckets.len() - 1);
+        self.buckets[i] += 1;
+        self.count += 1;
+        self.max_us = self.max_us.max(us);
+    }
+
+    fn quantile(&self, q: f64) -> u64 {
+        if self.count == 0 {
+            return 0;
+        }
+        let rank = ((q * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (i, &n) in self.buckets.iter().enumerate() {
+            seen += n;
+            if seen >= rank {
+                return i as u64;
+            }
+        }
+        self.max_us
+    }
+
+    /// p50, p99 and max.
+    pub fn summary(&self) -> LatencySummary {
+        LatencySummary {
+            count: self.count,
+            p50_us: self.quantile(0.5),
+            p99_us: self.quantile(0.99),
+            max_us: self.max_us,
+        }
+    }
+}
+
+/// Counters of a link, for the run log and the tests.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LinkStats {
+    /// Controller packets received and decoded.
+    pub packets: u64,
+    /// Replies sent.
+    pub replies: u64,
+    /// Packets that could not be decoded (truncated, invalid, oversized).
+    pub malformed: u64,
+    /// Packets older than one already seen (reordered or duplicated).
+    pub stale: u64,
+    /// Sequence numbers skipped (packets lost on the way).
+    pub skipped: u64,
+    /// Times the controller restarted its sequence.
+    pub restarts: u64,
+    /// Cycles answered while holding.
+    pub held_cycles: u64,
+    /// Packet-to-reply latency.
+    pub latency: LatencySummary,
+    /// Events dropped because the event log was full.
+    pub events_dropped: u64,
+}
+
+const MAX_EVENTS: usize = 10_000;
+
+/// The state shared between the tracker and the link thread.
+#[derive(Debug)]
+pub(crate) struct Shared {
+    pub started: Instant,
+    pub command: Mutex<Option<Command>>,
+    pub feedback: Mutex<Option<(Pose, Instant, u64)>>,
+    pub fresh: Condvar,
+    pub stats: Mutex<(LinkStats, Latency)>,
+    pub events: Mutex<Vec<LinkEvent>>,
+    pub stop: AtomicBool,
+    pub lost: AtomicBool,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panicking holder cannot leave these plain values half-written.
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+impl Shared {
+    pub fn new() -> Arc<Shared> {
+        Arc::new(Shared {
+            started: Instant::now(),
+            command: Mutex::new(None),
+            feedback: Mutex::new(None),
+            fresh: Condvar::new(),
+            stats: Mutex::new((LinkStats::default(), Latency::default())),
+            events: Mutex::new(Vec::new()),
+            stop: AtomicBool::new(false),
+            lost: AtomicBool::new(false),
+        })
+    }
+
+    pub fn push_events(&self, new: &mut Vec<LinkEvent>) {
+        if new.is_empty() {
+            return;
+        }
+        let t_s = self.started.elapsed().as_secs_f64();
+        let mut events = lock(&self.events);
+        for mut e in new.drain(..) {
+            if events.len() < MAX_EVENTS {
+                e.t_s = t_s;
+                events.push(e);
+            } else {
+                lock(&self.stats).0.events_dropped += 1;
+            }
+        }
+    }
+
+    pub fn with_stats(&self, f: impl FnOnce(&mut LinkStats, &mut Latency)) {
+        let mut g = lock(&self.stats);
+        let (s, l) = &mut *g;
+        f(s, l);
+    }
+
+    pub fn set_feedback(&self, pose: Pose, cycle: u64) {
+        *lock(&self.feedback) = Some((pose, Instant::now(), cycle));
+        self.fresh.notify_all();
+    }
+
+    pub fn command(&self) -> Option<Command> {
+        *lock(&self.command)
+    }
+}
+
+/// Mode of a streaming link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// The controller follows a target pose (ABB `MSGTYPE_CORRECTION`, KUKA RSI).
+    Pose,
+    /// The controller runs its programmed path; the link sends the lateral correction
+    /// in the path frame (ABB `EgmSensorPathCorr`).
+    Path,
+}
+
+/// Settings common to the streaming links.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LinkConfig {
+    /// The cell's frames.
+    pub cell: Cell,
+    /// Safety limits.
+    pub safety: Safety,
+    /// Control law.
+    pub control: Control,
+    /// Pose guidance: how close the feedback must come to the target before the next frame, mm.
+    pub settle_mm: f64,
+    /// Pose guidance: longest wait for the robot to settle, s.
+    pub settle_timeout_s: f64,
+    /// Longest wait for the controller's first packet, s.
+    pub connect_timeout_s: f64,
+    /// The controller's cycle, s (4 ms for EGM and RSI; 12 ms on some RSI setups).
+    pub cycle_s: f64,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        LinkConfig {
+            cell: Cell::default(),
+            safety: Safety::default(),
+            control: Control::default(),
+            settle_mm: 0.02,
+            settle_timeout_s: 5.0,
+            connect_timeout_s: 10.0,
+            cycle_s: 0.004,
+        }
+    }
+}
+
+/// One decoded controller packet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Packet {
+    /// Sequence number (EGM `seqno`, RSI `IPOC`).
+    pub seq: u64,
+    /// The robot's feedback pose, base frame.
+    pub pose: BasePose,
+}
+
+/// A controller protocol: decodes its packets and encodes replies.
+pub trait Protocol: Send + 'static {
+    /// Decodes a datagram.
+    fn decode(&mut self, bytes: &[u8]) -> Result<Packet, String>;
+    /// Encodes the reply to `packet`; `age_ms` is the age of the command behind `out`.
+    fn encode(&mut self, packet: &Packet, out: Output, cell: &Cell, age_ms: u32, buf: &mut Vec<u8>);
+    /// Whether `seq` after `last` is a restart (a new sequence) rather than a stale packet.
+    fn is_restart(&self, last: u64, seq: u64) -> bool {
+        seq + 1000 < last
+    }
+}
+
+/// Largest datagram accepted; a bigger one is refused as oversized.
+pub const MAX_DATAGRAM: usize = 8192;
+
+/// A streaming link: a UDP socket answered by a thread, and the tracker's side.
+pub struct StreamLink {
+    shared: Arc<Shared>,
+    config: LinkConfig,
+    mode: Mode,
+    local: SocketAddr,
+    thread: Option<JoinHandle<()>>,
+    seq: u64,
+    /// The programmed path for path correction: start and heading.
+    path: Option<Pose>,
+    last_pose: Option<Pose>,
+    last_lateral_mm: f64,
+}
+
+impl std::fmt::Debug for StreamLink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StreamLink").field("local", &self.local).field("mode", &self.mode).finish_non_exhaustive()
+    }
+}
+
+impl StreamLink {
+    /// Binds `addr` (port 0 picks one) and answers the controller with `protocol`.
+    pub fn bind(
+        addr: SocketAddr,
+        mode: Mode,
+        config: LinkConfig,
+        protocol: impl Protocol,
+    ) -> std::io::Result<StreamLink> {
+        let socket = UdpSocket::bind(addr)?;
+        socket.set_read_timeout(Some(Duration::from_millis(50)))?;
+        let local = socket.local_addr()?;
+        let shared = Shared::new();
+        let thread = {
+            let shared = Arc::clone(&shared);
+            std::thread::Builder::new()
+                .name("beadtrack-link".into())
+                .spawn(move || serve(socket, protocol, &shared, mode, config))?
+        };
+        Ok(StreamLink {
+            shared,
+            config,
+            mode,
+            local,
+            thread: Some(thread),
+            seq: 0,
+            path: None,
+            last_pose: None,
+            last_lateral_mm: 0.0,
+        })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> LinkStats {
+        let g = lock(&self.shared.stats);
+        let mut s = g.0.clone();
+        s.latency = g.1.summary();
+        s
+    }
+
+    /// Events so far (taken: each is returned once).
+    pub fn take_events(&self) -> Vec<LinkEvent> {
+        std::mem::take(&mut *lock(&self.shared.events))
+    }
+
+    fn write(&mut self, target: Pose, lateral_mm: f64, bead_angle_deg: Option<f64>, hold: bool) {
+        self.seq += 1;
+        *lock(&self.shared.command) =
+            Some(Command { seq: self.seq, at: Instant::now(), target, lateral_mm, bead_angle_deg, hold });
+    }
+
+    /// Asks the robot to hold where it is (the run's end).
+    pub fn hold(&mut self) {
+        let target = self.last_pose.unwrap_or_default();
+        let lateral = self.last_lateral_mm;
+        self.write(target, lateral, None, true);
+    }
+
+    /// Waits for feedback newer than `after`, for at most `timeout`.
+    fn wait_feedback(&self, after: Option<Instant>, timeout: Duration) -> Option<(Pose, Instant, u64)> {
+        let deadline = Instant::now() + timeout;
+        let mut fb = lock(&self.shared.feedback);
+        loop {
+            if let Some(f) = *fb
+                && after.is_none_or(|a| f.1 > a)
+            {
+                return Some(f);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return None;
+            }
+            fb = self.shared.fresh.wait_timeout(fb, left).unwrap_or_else(std::sync::PoisonError::into_inner).0;
+        }
+    }
+}
+
+impl Drop for StreamLink {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl RobotLink for StreamLink {
+    fn current_pose(&mut self) -> Result<Pose, RobotError> {
+        let first = self.last_pose.is_none();
+        let timeout =
+            Duration::from_secs_f64(if first { self.config.connect_timeout_s } else { self.config.settle_timeout_s });
+        if self.shared.lost.load(Ordering::Relaxed) {
+            return Err(RobotError::Link(format!(
+                "no packet from the controller for {} s: the link to {} is lost",
+                self.config.safety.link_lost_s, self.local
+            )));
+        }
+        let Some(mut fb) = self.wait_feedback(None, timeout) else {
+            return Err(RobotError::Link(format!(
+                "no packet from the controller within {timeout:?} on {}; check that the controller sends to this host and port",
+                self.local
+            )));
+        };
+        if self.mode == Mode::Pose
+            && let Some(Command { target, .. }) = self.shared.command()
+        {
+            // Wait for the robot to reach the target (step-and-look, thesis section 3.1).
+            let deadline = Instant::now() + timeout;
+            loop {
+                let (p, _, _) = fb;
+                let off = (p.x_mm - target.x_mm).hypot(p.y_mm - target.y_mm);
+                let turn = ((p.theta_deg - target.theta_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
+                if off <= self.config.settle_mm && turn <= 0.05 {
+                    break;
+                }
+                if Instant::now() >= deadline {
+                    let mut e = vec![LinkEvent::other(
+                        "late",
+                        format!("the robot did not settle within {timeout:?}: {off:.3} mm from the target"),
+                    )];
+                    self.shared.push_events(&mut e);
+                    break;
+                }
+                match self.wait_feedback(Some(fb.1), Duration::from_secs_f64(self.config.safety.link_lost_s)) {
+                    Some(f) => fb = f,
+                    None => return Err(RobotError::Link(format!("the controller stopped sending to {}", self.local))),
+                }
+            }
+        }
+        let pose = fb.0;
+        if first {
+            self.path = Some(pose);
+        }
+        self.last_pose = Some(pose);
+        Ok(pose)
+    }
+
+    fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
+        if !m.is_finite() {
+            let mut e = vec![LinkEvent::rejected(format!("move {m:?} is not finite: refused, holding"))];
+            self.shared.push_events(&mut e);
+            self.hold();
+            return Err(RobotError::NonFinite(m));
+        }
+        let mut m = m;
+        let len = m.dx_mm.hypot(m.dy_mm);
+        let cap = self.config.safety.max_move_per_frame_mm;
+        if len > cap {
+            let k = cap / len;
+            let mut e =
+                vec![LinkEvent::clamped(format!("move of {len:.2} mm shortened to the {cap} mm per-frame limit"))];
+            self.shared.push_events(&mut e);
+            m.dx_mm *= k;
+            m.dy_mm *= k;
+        }
+        let from = self.last_pose.ok_or_else(|| RobotError::Link("a move before the first pose".into()))?;
+        let target = from.moved(m);
+        let (lateral, angle) = match self.path {
+            Some(p) => {
+                let h = p.theta_deg.to_radians();
+                // Left normal of the programmed path's direction (image y points down, so
+                // "left" here is +y when the path runs along +x).
+                let n = (-h.sin(), h.cos());
+                let lateral = (target.x_mm - p.x_mm) * n.0 + (target.y_mm - p.y_mm) * n.1;
+                (lateral, Some((target.theta_deg - p.theta_deg + 180.0).rem_euclid(360.0) - 180.0))
+            }
+            None => (0.0, None),
+        };
+        self.last_lateral_mm = lateral;
+        self.write(target, lateral, angle, false);
+        Ok(())
+    }
+}
+
+fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: Mode, config: LinkConfig) {
+    let mut buf = vec![0u8; MAX_DATAGRAM + 1];
+    let mut reply = Vec::with_capacity(1024);
+    let mut events = Vec::new();
+    let mut governor: Option<Governor> = None;
+    let mut last_seq: Option<u64> = None;
+    let mut last_packet = Instant::now();
+    let mut last_cycle: Option<Instant> = None;
+    let mut cycle = 0u64;
+    while !shared.stop.load(Ordering::Relaxed) {
+        let (n, from) = match socket.recv_from(&mut buf) {
+            Ok(r) => r,
+            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
+                if governor.is_some()
+                    && last_packet.elapsed().as_secs_f64() > config.safety.link_lost_s
+                    && !shared.lost.swap(true, Ordering::Relaxed)
+                {
+                    events.push(LinkEvent::other(
+                        "lost",
+                        format!("no packet for {} s: link lost, the robot holds", config.safety.link_lost_s),
+                    ));
+                    shared.push_events(&mut events);
+                    shared.fresh.notify_all();
+                }
+                continue;
+            }
+            Err(_) => continue,
+        };
+        let arrived = Instant::now();
+        if n > MAX_DATAGRAM {
+            shared.with_stats(|s, _| s.malformed += 1);
+            events.push(LinkEvent::malformed(format!("a datagram over {MAX_DATAGRAM} bytes from {from}: ignored")));
+            shared.push_events(&mut events);
+            continue;
+        }
+        let packet = match protocol.decode(&buf[..n]) {
+            Ok(p) => p,
+            Err(e) => {
+                shared.with_stats(|s, _| s.malformed += 1);
+                events.push(LinkEvent::malformed(format!("{n} bytes from {from}: {e}")));
+                shared.push_events(&mut events);
+                continue;
+            }
+        };
+        last_packet = arrived;
+        if shared.lost.swap(false, Ordering::Relaxed) {
+            events.push(LinkEvent::other("lost", "packets again: link restored".into()));
+        }
+        let pose = config.cell.to_workobject(&packet.pose);
+        let fresh = match last_seq {
+            None => true,
+            Some(last) if packet.seq > last => {
+                let gap = packet.seq - last - 1;
+                if gap > 0 {
+                    shared.with_stats(|s, _| s.skipped += gap);
+                }
+                true
+            }
+            Some(last) if protocol.is_restart(last, packet.seq) => {
+                shared.with_stats(|s, _| s.restarts += 1);
+                events.push(LinkEvent::other("restart", format!("sequence restarted at {} (was {last})", packet.seq)));
+                true
+            }
+            Some(_) => {
+                shared.with_stats(|s, _| s.stale += 1);
+                false
+            }
+        };
+        let gov = governor.get_or_insert_with(|| {
+            let out = match mode {
+                Mode::Pose => Output::Pose(pose),
+                Mode::Path => Output::Lateral(0.0),
+            };
+            Governor::new(config.safety, config.control, out, pose)
+        });
+        let command = shared.command();
+        let out = if fresh {
+            last_seq = Some(packet.seq);
+            cycle += 1;
+            let dt = last_cycle.map_or(config.cycle_s, |t| arrived.duration_since(t).as_secs_f64());
+            last_cycle = Some(arrived);
+            let out = gov.cycle(command.as_ref(), arrived, dt, config.cycle_s, &mut events);
+            shared.set_feedback(pose, cycle);
+            out
+        } else {
+            gov.output()
+        };
+        let age_ms = command
+            .map_or(0, |c| u32::try_from(arrived.saturating_duration_since(c.at).as_millis()).unwrap_or(u32::MAX));
+        reply.clear();
+        protocol.encode(&packet, out, &config.cell, age_ms, &mut reply);
+        let sent = socket.send_to(&reply, from).is_ok();
+        let held = gov.holding();
+        shared.with_stats(|s, l| {
+            s.packets += 1;
+            if sent {
+                s.replies += 1;
+                l.record(arrived.elapsed());
+            }
+            if held {
+                s.held_cycles += 1;
+            }
+        });
+        shared.push_events(&mut events);
+    }
+}
