@@ -157,11 +157,26 @@ impl Mat73 {
                 format!("`{name}`: frame size {width}x{height} is outside 1..{MAX_SIDE} a side"),
             ));
         }
-        let sample = match dataset.dtype().and_then(|t| t.to_descriptor()) {
-            Ok(TypeDescriptor::Unsigned(IntSize::U1)) => Sample::U8,
-            Ok(TypeDescriptor::Unsigned(IntSize::U2)) => Sample::U16,
-            Ok(TypeDescriptor::Float(FloatSize::U4)) => Sample::F32,
-            _ => Sample::F64,
+        // Only the exact native types are read: HDF5 1.10 converts other
+        // layouts without checking them, and a crafted float type (zero
+        // exponent size, found by the fuzz target) crashes it.
+        let dtype = dataset.dtype().map_err(|e| h5_err(path, "unreadable type", e))?;
+        let is = |t: hdf5::Result<hdf5::Datatype>| t.is_ok_and(|t| t == dtype);
+        let sample = if is(hdf5::Datatype::from_type::<u8>()) {
+            Sample::U8
+        } else if is(hdf5::Datatype::from_type::<u16>()) {
+            Sample::U16
+        } else if is(hdf5::Datatype::from_type::<f32>()) {
+            Sample::F32
+        } else if is(hdf5::Datatype::from_type::<f64>()) {
+            Sample::F64
+        } else {
+            return Err(decode_err(
+                path,
+                format!(
+                    "`{name}` is stored in a non-standard HDF5 type; beadtrack reads native uint8, uint16, single and double"
+                ),
+            ));
         };
         Ok(Mat73 { path: path.to_path_buf(), dataset, sample, width, height, frames, stacked })
     }

@@ -88,6 +88,20 @@ fn what_it_cannot_read_is_a_clear_error() {
 }
 
 #[test]
+fn hostile_hdf5_metadata_is_an_error() {
+    // Found by the `mat73` fuzz target: HDF5 asks malloc for 2^49 bytes,
+    // which fails, and HDF5 reports the failure.
+    let r =
+        open_recording(&mat("fuzz_huge_alloc.mat"), &OpenOptions::default()).and_then(|mut r| r.read(0).map(|_| ()));
+    assert!(r.is_err(), "{r:?}");
+    // Also found by it: a float type with a zero exponent size, which HDF5
+    // 1.10's conversion dereferences a null buffer on (a segfault before the
+    // reader took only exact native types).
+    let e = open_recording(&mat("fuzz_bad_float.mat"), &OpenOptions::default()).map(|r| r.len()).unwrap_err();
+    assert!(e.to_string().contains("non-standard HDF5 type"), "{e}");
+}
+
+#[test]
 fn cut_and_mutated_files_never_panic() {
     let dir = tempfile::tempdir().unwrap();
     let bytes = std::fs::read(mat("stack_u16_chunked.mat")).unwrap();
