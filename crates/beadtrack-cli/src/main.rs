@@ -6,6 +6,7 @@ mod detect;
 mod measure;
 mod overlay;
 mod plate;
+mod robot;
 mod sim;
 mod track;
 
@@ -85,6 +86,8 @@ enum Command {
     },
     /// Render simulated IR frames of a scenario, with their ground truth.
     Render(sim::RenderArgs),
+    /// Play a robot controller (ABB EGM) on loopback, to run a robot link against.
+    RobotEmulator(robot::EmulatorArgs),
 }
 
 /// Loads a detection config file, or the defaults.
@@ -115,6 +118,7 @@ fn main() -> ExitCode {
             Some(Command::Convert(a)) => convert::run(a),
             Some(Command::Scenarios { show }) => sim::list(show),
             Some(Command::Render(a)) => sim::render(a),
+            Some(Command::RobotEmulator(a)) => robot::emulate(a),
             None => {
                 eprintln!("beadtrack: no command given; try `beadtrack --help`");
                 Ok(ExitCode::from(2))

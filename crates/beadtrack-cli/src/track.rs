@@ -17,6 +17,7 @@ use clap::{Args, ValueEnum};
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 
+use crate::robot::{EgmModeArg, JobRobot, RobotArg};
 use crate::sim::load_scenario;
 
 /// The default job config (commented).
@@ -41,6 +42,9 @@ pub struct JobConfig {
     /// Pixel ↔ mm; the simulated camera's own when absent.
     #[serde(default)]
     pub calibration: Option<Calibration>,
+    /// Robot links (`--robot egm://...`): cell frames, safety limits, control law.
+    #[serde(default)]
+    pub robot: beadtrack_robot::LinkConfig,
 }
 
 impl JobConfig {
@@ -200,7 +204,7 @@ pub(crate) struct Job {
     detector: Detector,
     tracker: Box<dyn Tracker + Send>,
     tracker_kind: TrackerArg,
-    robot: SimRobot,
+    robot: JobRobot,
     seed: u64,
     pub(crate) calibration: Calibration,
 }
@@ -213,7 +217,7 @@ pub(crate) fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64,
     let robot = SimRobot::new(sim.scenario(), start, seed);
     let detector = Detector::new(kind.detect_config(cfg)).context("invalid detection config")?;
     let tracker = kind.build(cfg, calibration.clone());
-    Ok(Job { sim, detector, tracker, tracker_kind: kind, robot, seed, calibration })
+    Ok(Job { sim, detector, tracker, tracker_kind: kind, robot: JobRobot::Sim(robot), seed, calibration })
 }
 
 /// Runs one job; `record` also sees the ground truth.
@@ -300,6 +304,14 @@ pub struct TrackArgs {
     /// path here (default: path.png in the run directory).
     #[arg(long, value_name = "PNG", requires = "plate_image")]
     overlay: Option<PathBuf>,
+    /// Where corrections go: `sim` (the simulated robot), or `egm://HOST:PORT`
+    /// to listen there for an ABB controller's EGM packets (UDP), e.g.
+    /// egm://0.0.0.0:6510 for the port of the controller's UDPUC device.
+    #[arg(long, value_name = "LINK", default_value = "sim", value_parser = crate::robot::parse_robot, conflicts_with = "plate_image")]
+    robot: RobotArg,
+    /// EGM reply: `pose` (a target pose) or `path` (a lateral path correction).
+    #[arg(long, value_enum, default_value = "pose")]
+    egm_mode: EgmModeArg,
 }
 
 pub(crate) fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
@@ -353,6 +365,11 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let cfg = JobConfig::load(a.config.as_deref())?;
     let scenario = sc.name.clone();
     let mut job = build_job(sc, &cfg, a.seed, a.tracker)?;
+    if a.robot != RobotArg::Sim {
+        let sim = SimRobot::new(job.sim.scenario(), job.sim.start_pose(a.seed), a.seed);
+        job.robot = JobRobot::connect(&a.robot, a.egm_mode, &cfg.robot, sim)?;
+    }
+    let robot_events = job.robot.event_tap();
     let dir =
         fresh_dir(a.out.clone().unwrap_or_else(|| PathBuf::from(format!("target/runs/{scenario}-seed{}", a.seed))))?;
     let used = JobConfig { calibration: Some(job.calibration.clone()), ..cfg };
@@ -385,13 +402,36 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             AnyFrame::U16(f) => beadtrack_io::write_png_u16(&path, f).map_err(|e| e.to_string())?,
             _ => return Err("the simulator gives 16-bit frames".into()),
         }
-        let line = json!({ "step": step, "truth": truth });
+        let mut line = json!({ "step": step, "truth": truth });
+        if let Some(events) = robot_events.as_ref().map(beadtrack_robot::EventTap::take)
+            && !events.is_empty()
+        {
+            line["robot_events"] = json!(events);
+        }
         writeln!(log, "{line}").and_then(|_| log.flush()).map_err(|e| e.to_string())?;
         bar.set_position(step.index + 1);
         bar.set_message(format!("offset {:.2} mm  {}", truth.offset_mm, step.decision.action));
         Ok(())
     });
     bar.finish_and_clear();
+    if let Some(stats) = job.robot.finish() {
+        let events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
+        std::fs::write(
+            dir.join("link.json"),
+            serde_json::to_string_pretty(&json!({ "stats": stats, "events": events }))?,
+        )?;
+        eprintln!(
+            "beadtrack: link: {} packets, {} replies, {} malformed, {} stale, {} skipped; reply latency p50 {} us, p99 {} us, max {} us",
+            stats.packets,
+            stats.replies,
+            stats.malformed,
+            stats.stale,
+            stats.skipped,
+            stats.latency.p50_us,
+            stats.latency.p99_us,
+            stats.latency.max_us
+        );
+    }
     let mut summary = summarise(&scenario, a.seed, job.tracker_kind, &job.sim, &steps, &outcome);
     summary.run_dir = Some(dir.display().to_string());
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;

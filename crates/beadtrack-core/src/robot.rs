@@ -92,4 +92,9 @@ pub trait RobotLink {
     fn current_pose(&mut self) -> Result<Pose, RobotError>;
     /// Sends a relative move in the workobject frame.
     fn send_move(&mut self, m: Move) -> Result<(), RobotError>;
+    /// The tracker's estimate of the bead axis at the camera after a frame:
+    /// the axis point nearest the image centre (workobject mm) and the bead's
+    /// heading there (degrees). Links that correct a programmed path use it;
+    /// the default ignores it.
+    fn bead_axis(&mut self, _axis_mm: [f64; 2], _heading_deg: f64) {}
 }

@@ -74,6 +74,8 @@ pub struct RobotProgram {
     pub path_speed_mm_s: f64,
     /// Path correction: programmed path length, mm.
     pub path_length_mm: f64,
+    /// Path correction: direction of the programmed path, degrees from +x (workobject).
+    pub path_heading_deg: f64,
     /// Whether the program runs a path (path correction) or follows targets.
     pub path: bool,
 }
@@ -85,6 +87,7 @@ impl Default for RobotProgram {
             max_speed_mm_s: 250.0,
             path_speed_mm_s: 20.0,
             path_length_mm: 200.0,
+            path_heading_deg: 0.0,
             path: false,
         }
     }
@@ -196,7 +199,7 @@ impl RobotModel {
             let e = self.lateral_target_mm - self.lateral_mm;
             self.lateral_mm += e.clamp(-reach, reach);
             let s = self.program.start;
-            let h = s.theta_deg.to_radians();
+            let h = self.program.path_heading_deg.to_radians();
             self.pose = Pose::new(
                 s.x_mm + self.along_mm * h.cos() - self.lateral_mm * h.sin(),
                 s.y_mm + self.along_mm * h.sin() + self.lateral_mm * h.cos(),
@@ -234,6 +237,8 @@ pub struct EmulatorConfig {
     pub cell: Cell,
     /// Faults to inject.
     pub faults: Faults,
+    /// End when the sensor has answered and then stayed silent this long, s.
+    pub quit_when_silent_s: Option<f64>,
 }
 
 struct Draw(u64);
@@ -269,6 +274,8 @@ pub fn run(
     let mut buf = vec![0u8; 65_536];
     let mut k = 0u64;
     let mut previous: Option<Correction> = None;
+    let mut last_answer: Option<Instant> = None;
+    let mut pending_missing = 0u64;
     while !stop.load(Ordering::Relaxed) && config.cycles.is_none_or(|n| k < n) {
         k += 1;
         if config.faults.restart_at == Some(k) {
@@ -352,12 +359,25 @@ pub fn run(
                 report.max_lateral_mm = report.max_lateral_mm.max(l.abs());
             }
         }
-        if !answered && !silent {
-            report.missing += 1;
+        if answered {
+            last_answer = Some(Instant::now());
+            report.missing += pending_missing;
+            pending_missing = 0;
+        } else if !silent {
+            pending_missing += 1;
+        }
+        if let (Some(q), Some(t)) = (config.quit_when_silent_s, last_answer)
+            && t.elapsed().as_secs_f64() > q
+        {
+            // The sensor has gone: the cycles since its last answer are not misses of a live sensor.
+            report.cycles = k;
+            report.final_pose = robot.pose;
+            return Ok(report);
         }
         robot.step(config.cycle_s);
         report.cycles = k;
     }
+    report.missing += pending_missing;
     report.final_pose = robot.pose;
     Ok(report)
 }

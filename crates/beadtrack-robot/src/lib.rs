@@ -17,4 +17,4 @@ pub mod link;
 
 pub use cell::{BasePose, Cell};
 pub use governor::{Control, Governor, Output, Safety};
-pub use link::{LinkConfig, LinkEvent, LinkStats, Mode, StreamLink};
+pub use link::{EventTap, LinkConfig, LinkEvent, LinkStats, Mode, StreamLink};

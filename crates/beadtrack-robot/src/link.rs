@@ -175,7 +175,8 @@ const MAX_EVENTS: usize = 10_000;
 pub(crate) struct Shared {
     pub started: Instant,
     pub command: Mutex<Option<Command>>,
-    pub feedback: Mutex<Option<(Pose, Instant, u64)>>,
+    /// The newest feedback pose, when it came, and the path correction in force then.
+    pub feedback: Mutex<Option<(Pose, Instant, f64)>>,
     pub fresh: Condvar,
     pub stats: Mutex<(LinkStats, Latency)>,
     pub events: Mutex<Vec<LinkEvent>>,
@@ -224,13 +225,26 @@ impl Shared {
         f(s, l);
     }
 
-    pub fn set_feedback(&self, pose: Pose, cycle: u64) {
-        *lock(&self.feedback) = Some((pose, Instant::now(), cycle));
+    pub fn set_feedback(&self, pose: Pose, lateral_mm: f64) {
+        *lock(&self.feedback) = Some((pose, Instant::now(), lateral_mm));
         self.fresh.notify_all();
     }
 
     pub fn command(&self) -> Option<Command> {
         *lock(&self.command)
+    }
+}
+
+/// Takes a link's events while the tracker owns the link.
+#[derive(Debug, Clone)]
+pub struct EventTap {
+    shared: Arc<Shared>,
+}
+
+impl EventTap {
+    /// Events so far (each is returned once).
+    pub fn take(&self) -> Vec<LinkEvent> {
+        std::mem::take(&mut *lock(&self.shared.events))
     }
 }
 
@@ -263,6 +277,8 @@ pub struct LinkConfig {
     pub connect_timeout_s: f64,
     /// The controller's cycle, s (4 ms for EGM and RSI; 12 ms on some RSI setups).
     pub cycle_s: f64,
+    /// Path correction: the camera's frame period, s (the robot moves on its own between frames).
+    pub frame_period_s: f64,
 }
 
 impl Default for LinkConfig {
@@ -275,6 +291,7 @@ impl Default for LinkConfig {
             settle_timeout_s: 5.0,
             connect_timeout_s: 10.0,
             cycle_s: 0.004,
+            frame_period_s: 0.04,
         }
     }
 }
@@ -314,7 +331,12 @@ pub struct StreamLink {
     /// The programmed path for path correction: start and heading.
     path: Option<Pose>,
     last_pose: Option<Pose>,
+    last_frame: Option<Instant>,
     last_lateral_mm: f64,
+    /// The path correction in force when the last frame's pose was reported.
+    frame_lateral_mm: f64,
+    /// The tracker's newest bead axis point and heading (path correction).
+    axis: Option<([f64; 2], f64)>,
 }
 
 impl std::fmt::Debug for StreamLink {
@@ -350,7 +372,10 @@ impl StreamLink {
             seq: 0,
             path: None,
             last_pose: None,
+            last_frame: None,
             last_lateral_mm: 0.0,
+            frame_lateral_mm: 0.0,
+            axis: None,
         })
     }
 
@@ -372,6 +397,11 @@ impl StreamLink {
         std::mem::take(&mut *lock(&self.shared.events))
     }
 
+    /// A handle that takes this link's events from elsewhere (the run log).
+    pub fn event_tap(&self) -> EventTap {
+        EventTap { shared: Arc::clone(&self.shared) }
+    }
+
     fn write(&mut self, target: Pose, lateral_mm: f64, bead_angle_deg: Option<f64>, hold: bool) {
         self.seq += 1;
         *lock(&self.shared.command) =
@@ -386,7 +416,7 @@ impl StreamLink {
     }
 
     /// Waits for feedback newer than `after`, for at most `timeout`.
-    fn wait_feedback(&self, after: Option<Instant>, timeout: Duration) -> Option<(Pose, Instant, u64)> {
+    fn wait_feedback(&self, after: Option<Instant>, timeout: Duration) -> Option<(Pose, Instant, f64)> {
         let deadline = Instant::now() + timeout;
         let mut fb = lock(&self.shared.feedback);
         loop {
@@ -424,6 +454,13 @@ impl RobotLink for StreamLink {
                 self.config.safety.link_lost_s, self.local
             )));
         }
+        if self.mode == Mode::Path
+            && let Some(t) = self.last_frame
+        {
+            // The next frame comes at the camera's rate, not the tracker's.
+            let due = t + Duration::from_secs_f64(self.config.frame_period_s);
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+        }
         let Some(mut fb) = self.wait_feedback(None, timeout) else {
             return Err(RobotError::Link(format!(
                 "no packet from the controller within {timeout:?} on {}; check that the controller sends to this host and port",
@@ -457,6 +494,8 @@ impl RobotLink for StreamLink {
             }
         }
         let pose = fb.0;
+        self.frame_lateral_mm = fb.2;
+        self.last_frame = Some(Instant::now());
         if first {
             self.path = Some(pose);
         }
@@ -484,20 +523,37 @@ impl RobotLink for StreamLink {
         }
         let from = self.last_pose.ok_or_else(|| RobotError::Link("a move before the first pose".into()))?;
         let target = from.moved(m);
-        let (lateral, angle) = match self.path {
-            Some(p) => {
-                let h = p.theta_deg.to_radians();
-                // Left normal of the programmed path's direction (image y points down, so
-                // "left" here is +y when the path runs along +x).
-                let n = (-h.sin(), h.cos());
-                let lateral = (target.x_mm - p.x_mm) * n.0 + (target.y_mm - p.y_mm) * n.1;
-                (lateral, Some((target.theta_deg - p.theta_deg + 180.0).rem_euclid(360.0) - 180.0))
+        // Path correction: move the path sideways by the bead's offset from the
+        // camera, across the bead (the tracker's axis point at the camera), on
+        // top of the correction in force when the frame was taken. The path's
+        // direction is taken from how the robot has moved since the start.
+        let (lateral, angle) = match (self.mode, self.axis) {
+            (Mode::Path, Some((axis, heading_deg))) => {
+                let h = heading_deg.to_radians();
+                let e = (axis[0] - from.x_mm) * -h.sin() + (axis[1] - from.y_mm) * h.cos();
+                let angle = self.path.and_then(|p| {
+                    let (dx, dy) = (from.x_mm - p.x_mm, from.y_mm - p.y_mm);
+                    (dx.hypot(dy) > 5.0)
+                        .then(|| (heading_deg - dy.atan2(dx).to_degrees() + 180.0).rem_euclid(360.0) - 180.0)
+                });
+                (self.frame_lateral_mm + e, angle)
             }
-            None => (0.0, None),
+            (Mode::Path, None) => {
+                // No axis estimate yet: the move's sideways part, across the camera's heading.
+                let h = from.theta_deg.to_radians();
+                (self.frame_lateral_mm - m.dx_mm * h.sin() + m.dy_mm * h.cos(), None)
+            }
+            (Mode::Pose, _) => (0.0, None),
         };
         self.last_lateral_mm = lateral;
         self.write(target, lateral, angle, false);
         Ok(())
+    }
+
+    fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
+        if axis_mm.iter().all(|v| v.is_finite()) && heading_deg.is_finite() {
+            self.axis = Some((axis_mm, heading_deg));
+        }
     }
 }
 
@@ -509,7 +565,6 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
     let mut last_seq: Option<u64> = None;
     let mut last_packet = Instant::now();
     let mut last_cycle: Option<Instant> = None;
-    let mut cycle = 0u64;
     while !shared.stop.load(Ordering::Relaxed) {
         let (n, from) = match socket.recv_from(&mut buf) {
             Ok(r) => r,
@@ -579,11 +634,14 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
         let command = shared.command();
         let out = if fresh {
             last_seq = Some(packet.seq);
-            cycle += 1;
             let dt = last_cycle.map_or(config.cycle_s, |t| arrived.duration_since(t).as_secs_f64());
             last_cycle = Some(arrived);
+            let before = match gov.output() {
+                Output::Lateral(l) => l,
+                Output::Pose(_) => 0.0,
+            };
             let out = gov.cycle(command.as_ref(), arrived, dt, config.cycle_s, &mut events);
-            shared.set_feedback(pose, cycle);
+            shared.set_feedback(pose, before);
             out
         } else {
             gov.output()

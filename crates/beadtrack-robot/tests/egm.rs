@@ -32,6 +32,7 @@ fn start(
         program,
         cell: Default::default(),
         faults,
+        quit_when_silent_s: None,
     };
     let stop = Arc::new(AtomicBool::new(false));
     let s = Arc::clone(&stop);

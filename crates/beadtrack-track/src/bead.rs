@@ -235,6 +235,9 @@ pub struct TrackState {
     pub width_mm: f64,
     /// The learned ridge contrast (grey levels).
     pub contrast: f64,
+    /// The bead axis point nearest the camera (workobject mm).
+    #[serde(default)]
+    pub axis_mm: [f64; 2],
 }
 
 /// One bead sample of a frame.
@@ -579,6 +582,7 @@ impl BeadTracker {
             lateral_sigma_mm: f.lateral_sigma_at(s),
             width_mm: self.width_mm,
             contrast: self.contrast,
+            axis_mm: f.arc.point_at(s),
         })
     }
 

@@ -89,7 +89,7 @@ pub struct Outcome {
 /// Runs the loop until the tracker stops, the robot refuses a move, a frame
 /// fails, `cancel` is set, or `record` fails. `record` sees every step with
 /// its frame before the move is sent.
-pub fn run_loop<S: FrameSource, R: RobotLink>(
+pub fn run_loop<S: FrameSource, R: RobotLink + ?Sized>(
     source: &mut S,
     detector: &mut Detector,
     tracker: &mut dyn Tracker,
@@ -122,6 +122,11 @@ pub fn run_loop<S: FrameSource, R: RobotLink>(
             return end(StopReason::FrameError { message: format!("recording: {message}") }, index + 1);
         }
         index += 1;
+        if let Some(s) = &step.decision.state
+            && s.mode == "track"
+        {
+            robot.bead_axis(s.axis_mm, s.heading_deg);
+        }
         if let Some(stop) = step.decision.stop {
             return end(stop, index);
         }
