@@ -11,6 +11,7 @@ use anyhow::{Context, Result, bail};
 use beadtrack_core::{Move, Pose, RobotError, RobotLink};
 use beadtrack_robot::egm::{Egm, EgmMode};
 use beadtrack_robot::emulator::{self, EgmController, EmulatorConfig, Faults, RobotProgram};
+use beadtrack_robot::rsi::{Rsi, RsiController};
 use beadtrack_robot::{EventTap, LinkConfig, LinkStats, Mode, StreamLink};
 use beadtrack_sim::SimRobot;
 use clap::{Args, ValueEnum};
@@ -22,6 +23,8 @@ pub enum RobotArg {
     Sim,
     /// ABB EGM: beadtrack listens on this UDP address for the controller.
     Egm(SocketAddr),
+    /// KUKA RSI: beadtrack listens on this UDP address (the controller's `IP_NUMBER`/`PORT`).
+    Rsi(SocketAddr),
 }
 
 /// Parses `sim` or `egm://HOST:PORT`.
@@ -29,7 +32,8 @@ pub fn parse_robot(s: &str) -> Result<RobotArg, String> {
     if s == "sim" {
         return Ok(RobotArg::Sim);
     }
-    let (scheme, rest) = s.split_once("://").ok_or_else(|| format!("`{s}`: expected sim or egm://HOST:PORT"))?;
+    let (scheme, rest) =
+        s.split_once("://").ok_or_else(|| format!("`{s}`: expected sim, egm://HOST:PORT or rsi://HOST:PORT"))?;
     let addr = || -> Result<SocketAddr, String> {
         rest.to_socket_addrs()
             .map_err(|e| format!("`{rest}`: not a HOST:PORT ({e})"))?
@@ -38,7 +42,8 @@ pub fn parse_robot(s: &str) -> Result<RobotArg, String> {
     };
     match scheme {
         "egm" => Ok(RobotArg::Egm(addr()?)),
-        other => Err(format!("`{other}://`: unknown robot link; use sim or egm://HOST:PORT")),
+        "rsi" => Ok(RobotArg::Rsi(addr()?)),
+        other => Err(format!("`{other}://`: unknown robot link; use sim, egm://HOST:PORT or rsi://HOST:PORT")),
     }
 }
 
@@ -109,7 +114,7 @@ impl JobRobot {
                     EgmModeArg::Pose => EgmMode::PoseGuidance,
                     EgmModeArg::Path => EgmMode::PathCorrection,
                 };
-                let link = StreamLink::bind(*addr, egm_mode.mode(), *config, Egm::new(mode))
+                let link = StreamLink::bind(*addr, egm_mode.mode(), config.clone(), Egm::new(mode))
                     .with_context(|| format!("cannot listen for the EGM controller on {addr}"))?;
                 eprintln!(
                     "beadtrack: EGM link ({}) listening on {}; waiting for the controller",
@@ -117,6 +122,17 @@ impl JobRobot {
                         EgmModeArg::Pose => "pose guidance",
                         EgmModeArg::Path => "path correction",
                     },
+                    link.local_addr()
+                );
+                Ok(JobRobot::Link(Box::new(link)))
+            }
+            RobotArg::Rsi(addr) => {
+                let link = StreamLink::bind(*addr, Mode::Pose, config.clone(), Rsi::new(config.rsi.clone()))
+                    .with_context(|| format!("cannot listen for the RSI controller on {addr}"))?;
+                eprintln!(
+                    "beadtrack: RSI link ({:?} RKorr, Sen Type {}) listening on {}; waiting for the controller",
+                    config.rsi.correction,
+                    config.rsi.sen_type,
                     link.local_addr()
                 );
                 Ok(JobRobot::Link(Box::new(link)))
@@ -151,6 +167,8 @@ impl JobRobot {
 pub enum EmulatedProtocol {
     /// ABB EGM (UDP, protobuf), 4 ms cycle.
     Egm,
+    /// KUKA RSI (UDP, XML with an IPOC echo), 4 ms cycle; RKorr as `[robot.rsi]` says.
+    Rsi,
 }
 
 #[derive(Debug, Args)]
@@ -306,6 +324,14 @@ pub fn emulate(a: EmulatorArgs) -> Result<ExitCode> {
     let report = match a.protocol {
         EmulatedProtocol::Egm => {
             let mut c = EgmController { path: a.mode == EgmModeArg::Path };
+            emulator::run(&config, &mut c, &stop).with_context(|| format!("emulator on {}", config.listen))?
+        }
+        EmulatedProtocol::Rsi => {
+            if a.mode == EgmModeArg::Path {
+                bail!("--mode path is EGM's; RSI corrects the pose");
+            }
+            let step = (a.cycle_ms.round() as u64).max(1);
+            let mut c = RsiController::new(cfg.robot.rsi.clone(), step);
             emulator::run(&config, &mut c, &stop).with_context(|| format!("emulator on {}", config.listen))?
         }
     };

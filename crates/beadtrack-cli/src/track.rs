@@ -312,6 +312,10 @@ pub struct TrackArgs {
     /// EGM reply: `pose` (a target pose) or `path` (a lateral path correction).
     #[arg(long, value_enum, default_value = "pose")]
     egm_mode: EgmModeArg,
+    /// Take the controller's first pose to be the scenario's start pose,
+    /// instead of placing the workobject by `[robot.cell]`.
+    #[arg(long)]
+    anchor_start: bool,
 }
 
 pub(crate) fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
@@ -367,7 +371,11 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let mut job = build_job(sc, &cfg, a.seed, a.tracker)?;
     if a.robot != RobotArg::Sim {
         let sim = SimRobot::new(job.sim.scenario(), job.sim.start_pose(a.seed), a.seed);
-        job.robot = JobRobot::connect(&a.robot, a.egm_mode, &cfg.robot, sim)?;
+        let mut link = cfg.robot.clone();
+        if a.anchor_start {
+            link.anchor = Some(job.sim.start_pose(a.seed));
+        }
+        job.robot = JobRobot::connect(&a.robot, a.egm_mode, &link, sim)?;
     }
     let robot_events = job.robot.event_tap();
     let dir =

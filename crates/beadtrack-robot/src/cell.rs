@@ -66,6 +66,19 @@ impl Cell {
         Pose::new(p.x, p.y, x_axis.y.atan2(x_axis.x).to_degrees())
     }
 
+    /// This cell with the workobject placed so that `base` is the workobject pose `at`.
+    pub fn anchored(&self, base: &BasePose, at: Pose) -> Cell {
+        let x = base.orient * Vector3::x();
+        let rz_deg = x.y.atan2(x.x).to_degrees() - at.theta_deg;
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rz_deg.to_radians());
+        let o = base.pos_mm - rot * Vector3::new(at.x_mm, at.y_mm, self.camera_height_mm);
+        Cell {
+            workobject_origin_mm: [o.x, o.y, o.z],
+            workobject_rz_deg: rz_deg,
+            camera_height_mm: self.camera_height_mm,
+        }
+    }
+
     /// A workobject-frame displacement as a base-frame vector, mm.
     pub fn vector_to_base(&self, dx_mm: f64, dy_mm: f64) -> Vector3<f64> {
         self.workobject().rotation * Vector3::new(dx_mm, dy_mm, 0.0)
@@ -86,6 +99,11 @@ mod tests {
             let dt = (back.theta_deg - t + 540.0).rem_euclid(360.0) - 180.0;
             assert!(dt.abs() < 1e-9, "{back:?}");
         }
+        // Anchored: a controller pose becomes a chosen workobject pose.
+        let base = BasePose { pos_mm: Vector3::new(5.0, 6.0, 7.0), orient: UnitQuaternion::identity() };
+        let at = Pose::new(24.0, 84.5, 0.0);
+        let w = cell.anchored(&base, at).to_workobject(&base);
+        assert!((w.x_mm - 24.0).abs() < 1e-9 && (w.y_mm - 84.5).abs() < 1e-9 && w.theta_deg.abs() < 1e-9, "{w:?}");
         // The tool looks down: its z axis is the base's -z.
         let b = Cell::default().to_base(Pose::new(1.0, 2.0, 0.0));
         assert!(((b.orient * Vector3::z()) + Vector3::z()).norm() < 1e-12);

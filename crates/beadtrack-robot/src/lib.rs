@@ -7,6 +7,7 @@
 //! - [`governor`]: safety limits and the control law, per controller cycle;
 //! - [`cell`]: workobject and camera frames against the robot's base frame;
 //! - [`egm`]: ABB EGM, path correction and pose guidance;
+//! - [`rsi`]: KUKA RSI, XML with an IPOC echo;
 //! - [`emulator`]: controller emulators for tests and demos.
 
 pub mod cell;
@@ -14,6 +15,7 @@ pub mod egm;
 pub mod emulator;
 pub mod governor;
 pub mod link;
+pub mod rsi;
 
 pub use cell::{BasePose, Cell};
 pub use governor::{Control, Governor, Output, Safety};

@@ -259,8 +259,8 @@ pub enum Mode {
     Path,
 }
 
-/// Settings common to the streaming links.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+/// Settings of the streaming links (`[robot]` in a job config).
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LinkConfig {
     /// The cell's frames.
@@ -279,6 +279,13 @@ pub struct LinkConfig {
     pub cycle_s: f64,
     /// Path correction: the camera's frame period, s (the robot moves on its own between frames).
     pub frame_period_s: f64,
+    /// Place the workobject so that the controller's first pose is this
+    /// workobject pose (the start of the bead, as touched up on the robot);
+    /// `[cell]`'s origin and rotation are then ignored.
+    #[serde(skip)]
+    pub anchor: Option<Pose>,
+    /// KUKA RSI element names and correction mode.
+    pub rsi: crate::rsi::RsiConfig,
 }
 
 impl Default for LinkConfig {
@@ -292,6 +299,8 @@ impl Default for LinkConfig {
             connect_timeout_s: 10.0,
             cycle_s: 0.004,
             frame_period_s: 0.04,
+            anchor: None,
+            rsi: crate::rsi::RsiConfig::default(),
         }
     }
 }
@@ -359,6 +368,7 @@ impl StreamLink {
         let shared = Shared::new();
         let thread = {
             let shared = Arc::clone(&shared);
+            let config = config.clone();
             std::thread::Builder::new()
                 .name("beadtrack-link".into())
                 .spawn(move || serve(socket, protocol, &shared, mode, config))?
@@ -557,12 +567,14 @@ impl RobotLink for StreamLink {
     }
 }
 
-fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: Mode, config: LinkConfig) {
+fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: Mode, mut config: LinkConfig) {
+    let mut cell = config.cell;
     let mut buf = vec![0u8; MAX_DATAGRAM + 1];
     let mut reply = Vec::with_capacity(1024);
     let mut events = Vec::new();
     let mut governor: Option<Governor> = None;
     let mut last_seq: Option<u64> = None;
+    let mut seq_step: Option<u64> = None;
     let mut last_packet = Instant::now();
     let mut last_cycle: Option<Instant> = None;
     while !shared.stop.load(Ordering::Relaxed) {
@@ -604,11 +616,19 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
         if shared.lost.swap(false, Ordering::Relaxed) {
             events.push(LinkEvent::other("lost", "packets again: link restored".into()));
         }
-        let pose = config.cell.to_workobject(&packet.pose);
+        if let Some(anchor) = config.anchor.take() {
+            cell = cell.anchored(&packet.pose, anchor);
+        }
+        let pose = cell.to_workobject(&packet.pose);
         let fresh = match last_seq {
             None => true,
             Some(last) if packet.seq > last => {
-                let gap = packet.seq - last - 1;
+                // The sequence's step is learned (EGM counts 1, 2, ...; RSI's IPOC
+                // steps by the cycle in ms): the smallest step seen.
+                let diff = packet.seq - last;
+                let step = *seq_step.get_or_insert(diff);
+                seq_step = Some(step.min(diff));
+                let gap = diff / step.min(diff) - 1;
                 if gap > 0 {
                     shared.with_stats(|s, _| s.skipped += gap);
                 }
@@ -649,7 +669,7 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
         let age_ms = command
             .map_or(0, |c| u32::try_from(arrived.saturating_duration_since(c.at).as_millis()).unwrap_or(u32::MAX));
         reply.clear();
-        protocol.encode(&packet, out, &config.cell, age_ms, &mut reply);
+        protocol.encode(&packet, out, &cell, age_ms, &mut reply);
         let sent = socket.send_to(&reply, from).is_ok();
         let held = gov.holding();
         shared.with_stats(|s, l| {
