@@ -11,6 +11,7 @@ use anyhow::{Context, Result, bail};
 use beadtrack_core::{Move, Pose, RobotError, RobotLink};
 use beadtrack_robot::egm::{Egm, EgmMode};
 use beadtrack_robot::emulator::{self, EgmController, EmulatorConfig, Faults, RobotProgram};
+use beadtrack_robot::rapid::RapidLink;
 use beadtrack_robot::rsi::{Rsi, RsiController};
 use beadtrack_robot::{EventTap, LinkConfig, LinkStats, Mode, StreamLink};
 use beadtrack_sim::SimRobot;
@@ -25,6 +26,8 @@ pub enum RobotArg {
     Egm(SocketAddr),
     /// KUKA RSI: beadtrack listens on this UDP address (the controller's `IP_NUMBER`/`PORT`).
     Rsi(SocketAddr),
+    /// RAPID socket messaging: beadtrack listens on this TCP address; the RAPID module connects.
+    Rapid(SocketAddr),
 }
 
 /// Parses `sim` or `egm://HOST:PORT`.
@@ -33,7 +36,7 @@ pub fn parse_robot(s: &str) -> Result<RobotArg, String> {
         return Ok(RobotArg::Sim);
     }
     let (scheme, rest) =
-        s.split_once("://").ok_or_else(|| format!("`{s}`: expected sim, egm://HOST:PORT or rsi://HOST:PORT"))?;
+        s.split_once("://").ok_or_else(|| format!("`{s}`: expected sim, egm://, rsi:// or rapid://HOST:PORT"))?;
     let addr = || -> Result<SocketAddr, String> {
         rest.to_socket_addrs()
             .map_err(|e| format!("`{rest}`: not a HOST:PORT ({e})"))?
@@ -43,7 +46,8 @@ pub fn parse_robot(s: &str) -> Result<RobotArg, String> {
     match scheme {
         "egm" => Ok(RobotArg::Egm(addr()?)),
         "rsi" => Ok(RobotArg::Rsi(addr()?)),
-        other => Err(format!("`{other}://`: unknown robot link; use sim, egm://HOST:PORT or rsi://HOST:PORT")),
+        "rapid" => Ok(RobotArg::Rapid(addr()?)),
+        other => Err(format!("`{other}://`: unknown robot link; use sim, egm://, rsi:// or rapid://HOST:PORT")),
     }
 }
 
@@ -73,6 +77,8 @@ pub enum JobRobot {
     Sim(SimRobot),
     /// A streaming link.
     Link(Box<StreamLink>),
+    /// The RAPID socket link.
+    Rapid(Box<RapidLink>),
 }
 
 impl std::fmt::Debug for JobRobot {
@@ -80,6 +86,7 @@ impl std::fmt::Debug for JobRobot {
         match self {
             JobRobot::Sim(_) => f.write_str("JobRobot::Sim"),
             JobRobot::Link(l) => write!(f, "JobRobot::Link({})", l.local_addr()),
+            JobRobot::Rapid(_) => f.write_str("JobRobot::Rapid"),
         }
     }
 }
@@ -89,12 +96,14 @@ impl RobotLink for JobRobot {
         match self {
             JobRobot::Sim(r) => r.current_pose(),
             JobRobot::Link(l) => l.current_pose(),
+            JobRobot::Rapid(l) => l.current_pose(),
         }
     }
     fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
         match self {
             JobRobot::Sim(r) => r.send_move(m),
             JobRobot::Link(l) => l.send_move(m),
+            JobRobot::Rapid(l) => l.send_move(m),
         }
     }
     fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
@@ -126,6 +135,15 @@ impl JobRobot {
                 );
                 Ok(JobRobot::Link(Box::new(link)))
             }
+            RobotArg::Rapid(addr) => {
+                let link = RapidLink::bind(*addr, config.safety, config.connect_timeout_s)
+                    .with_context(|| format!("cannot listen for the RAPID module on {addr}"))?;
+                eprintln!(
+                    "beadtrack: RAPID socket link listening on {}; waiting for the robot",
+                    link.local_addr().map_or_else(|_| addr.to_string(), |a| a.to_string())
+                );
+                Ok(JobRobot::Rapid(Box::new(link)))
+            }
             RobotArg::Rsi(addr) => {
                 let link = StreamLink::bind(*addr, Mode::Pose, config.clone(), Rsi::new(config.rsi.clone()))
                     .with_context(|| format!("cannot listen for the RSI controller on {addr}"))?;
@@ -140,22 +158,34 @@ impl JobRobot {
         }
     }
 
-    /// The link's event tap, when it is a link.
+    /// The link's event tap, when it is a streaming link.
     pub fn event_tap(&self) -> Option<EventTap> {
         match self {
             JobRobot::Link(l) => Some(l.event_tap()),
-            JobRobot::Sim(_) => None,
+            JobRobot::Sim(_) | JobRobot::Rapid(_) => None,
         }
     }
 
-    /// Holds the robot and returns the link's counters, when it is a link.
-    pub fn finish(&mut self) -> Option<LinkStats> {
+    /// Events of a link that is not streamed (RAPID), taken.
+    pub fn take_step_events(&mut self) -> Vec<beadtrack_robot::LinkEvent> {
+        match self {
+            JobRobot::Rapid(l) => l.take_events(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// Holds or stops the robot at the end of a run, and returns the link's counters.
+    pub fn finish(&mut self, reason: &str) -> Option<LinkStats> {
         match self {
             JobRobot::Link(l) => {
                 l.hold();
                 // Let the controller see the hold for a few cycles.
                 std::thread::sleep(std::time::Duration::from_millis(50));
                 Some(l.stats())
+            }
+            JobRobot::Rapid(l) => {
+                l.stop(reason);
+                Some(LinkStats { packets: l.frames, replies: l.frames, malformed: l.malformed, ..Default::default() })
             }
             JobRobot::Sim(_) => None,
         }
@@ -169,6 +199,8 @@ pub enum EmulatedProtocol {
     Egm,
     /// KUKA RSI (UDP, XML with an IPOC echo), 4 ms cycle; RKorr as `[robot.rsi]` says.
     Rsi,
+    /// The RAPID module's TCP line protocol, one exchange per frame (the robot moves at once).
+    Rapid,
 }
 
 #[derive(Debug, Args)]
@@ -320,11 +352,25 @@ pub fn emulate(a: EmulatorArgs) -> Result<ExitCode> {
         let s = Arc::clone(&stop);
         let _ = ctrlc::set_handler(move || s.store(true, Ordering::Relaxed));
     }
-    eprintln!("beadtrack: {:?} controller emulator sending to {} every {} ms", a.protocol, config.sensor, a.cycle_ms);
+    if a.protocol == EmulatedProtocol::Rapid {
+        eprintln!("beadtrack: RAPID robot emulator connecting to {}", config.sensor);
+    } else {
+        eprintln!(
+            "beadtrack: {:?} controller emulator sending to {} every {} ms",
+            a.protocol, config.sensor, a.cycle_ms
+        );
+    }
     let report = match a.protocol {
         EmulatedProtocol::Egm => {
             let mut c = EgmController { path: a.mode == EgmModeArg::Path };
             emulator::run(&config, &mut c, &stop).with_context(|| format!("emulator on {}", config.listen))?
+        }
+        EmulatedProtocol::Rapid => {
+            let (frames, pose) =
+                beadtrack_robot::rapid::emulate_robot(config.sensor, start, a.cycles.unwrap_or(100_000))
+                    .with_context(|| format!("RAPID robot connecting to {}", config.sensor))?;
+            println!("{}", serde_json::json!({ "frames": frames, "final_pose": pose }));
+            return Ok(ExitCode::SUCCESS);
         }
         EmulatedProtocol::Rsi => {
             if a.mode == EgmModeArg::Path {

@@ -411,9 +411,8 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             _ => return Err("the simulator gives 16-bit frames".into()),
         }
         let mut line = json!({ "step": step, "truth": truth });
-        if let Some(events) = robot_events.as_ref().map(beadtrack_robot::EventTap::take)
-            && !events.is_empty()
-        {
+        let events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
+        if !events.is_empty() {
             line["robot_events"] = json!(events);
         }
         writeln!(log, "{line}").and_then(|_| log.flush()).map_err(|e| e.to_string())?;
@@ -422,8 +421,9 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         Ok(())
     });
     bar.finish_and_clear();
-    if let Some(stats) = job.robot.finish() {
-        let events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
+    if let Some(stats) = job.robot.finish(outcome.stop.name()) {
+        let mut events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
+        events.extend(job.robot.take_step_events());
         std::fs::write(
             dir.join("link.json"),
             serde_json::to_string_pretty(&json!({ "stats": stats, "events": events }))?,

@@ -8,6 +8,7 @@
 //! - [`cell`]: workobject and camera frames against the robot's base frame;
 //! - [`egm`]: ABB EGM, path correction and pose guidance;
 //! - [`rsi`]: KUKA RSI, XML with an IPOC echo;
+//! - [`rapid`]: a TCP line protocol for a RAPID program, step by step;
 //! - [`emulator`]: controller emulators for tests and demos.
 
 pub mod cell;
@@ -15,6 +16,7 @@ pub mod egm;
 pub mod emulator;
 pub mod governor;
 pub mod link;
+pub mod rapid;
 pub mod rsi;
 
 pub use cell::{BasePose, Cell};

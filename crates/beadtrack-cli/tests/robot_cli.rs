@@ -1,0 +1,161 @@
+//! The closed loop through each robot protocol, end to end on loopback:
+//! tracker → link → `beadtrack robot-emulator` → pose → simulator → frame.
+//! Each must track as well as `--robot sim`.
+#![allow(clippy::unwrap_used, clippy::panic)] // tests
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use serde_json::Value;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_beadtrack"));
+    c.current_dir(repo());
+    c
+}
+
+/// The shipped job config, with a faster correction speed so that the test is quick.
+fn config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("configs/track.toml")).unwrap();
+    let p = dir.join("track.toml");
+    std::fs::write(&p, format!("{text}\n[robot.safety]\nmax_speed_mm_s = 200.0\n")).unwrap();
+    p
+}
+
+/// Runs `track --robot LINK` against `robot-emulator PROTOCOL`; returns the summary and the emulator's report.
+fn through(link: &str, protocol: &str, extra: &[&str], emu_extra: &[&str], dir: &Path) -> (Value, Value) {
+    let cfg = config(dir);
+    let out = dir.join(format!("run-{protocol}"));
+    let mut track = bin()
+        .args(["track", "--robot", link, "--json", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut err = BufReader::new(track.stderr.take().unwrap());
+    let mut line = String::new();
+    let addr = loop {
+        line.clear();
+        assert!(err.read_line(&mut line).unwrap() > 0, "track ended before listening");
+        if let Some(i) = line.find("listening on ") {
+            break line[i + 13..].split(';').next().unwrap().trim().to_string();
+        }
+    };
+    let emu = bin()
+        .args([
+            "robot-emulator",
+            protocol,
+            "--sensor",
+            &addr,
+            "--quit-when-silent-s",
+            "0.5",
+            "--config",
+            cfg.to_str().unwrap(),
+        ])
+        .args(emu_extra)
+        .output()
+        .unwrap();
+    assert!(emu.status.success(), "{}", String::from_utf8_lossy(&emu.stderr));
+    let done = track.wait_with_output().unwrap();
+    assert!(done.status.success());
+    let summary: Value = serde_json::from_slice(&done.stdout).unwrap();
+    (summary, serde_json::from_slice(&emu.stdout).unwrap())
+}
+
+fn sim(dir: &Path) -> Value {
+    let out = dir.join("run-sim");
+    let o = bin().args(["track", "--json", "--out", out.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success());
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn as_good_as(s: &Value, reference: &Value, what: &str) {
+    assert_eq!(s["stop_reason"], "bead_end", "{what}: {s}");
+    let (m, r) = (s["mean_offset_mm"].as_f64().unwrap(), reference["mean_offset_mm"].as_f64().unwrap());
+    assert!(m <= r + 0.05 && s["max_offset_mm"].as_f64().unwrap() < 0.5, "{what}: mean {m} vs sim {r}: {s}");
+    let (n, rn) = (s["images"].as_i64().unwrap(), reference["images"].as_i64().unwrap());
+    assert!((n - rn).abs() <= 2, "{what}: {n} images vs sim {rn}");
+}
+
+#[test]
+fn each_protocol_tracks_as_well_as_the_simulated_robot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let reference = sim(tmp.path());
+    let (egm, emu) = through("egm://127.0.0.1:0", "egm", &[], &[], tmp.path());
+    as_good_as(&egm, &reference, "egm pose");
+    assert_eq!(
+        (emu["missing"].as_u64(), emu["malformed"].as_u64(), emu["non_finite"].as_u64()),
+        (Some(0), Some(0), Some(0)),
+        "{emu}"
+    );
+    // 200 mm/s at 4 ms: at most 0.8 mm a cycle.
+    assert!(emu["max_step_mm"].as_f64().unwrap() <= 0.8 + 1e-6, "{emu}");
+    let (rsi, emu) = through("rsi://127.0.0.1:0", "rsi", &[], &[], tmp.path());
+    as_good_as(&rsi, &reference, "rsi");
+    assert_eq!((emu["wrong_echo"].as_u64(), emu["malformed"].as_u64()), (Some(0), Some(0)), "{emu}");
+    let (rapid, emu) = through("rapid://127.0.0.1:0", "rapid", &[], &[], tmp.path());
+    as_good_as(&rapid, &reference, "rapid");
+    assert_eq!(emu["frames"], rapid["images"], "{emu}");
+    // The link's counters and events are in the run directory.
+    let link: Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("run-egm/link.json")).unwrap()).unwrap();
+    assert!(link["stats"]["replies"].as_u64().unwrap() > 100, "{link}");
+}
+
+#[test]
+fn path_correction_tracks_a_straight_bead_on_its_own_program() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (s, emu) = through(
+        "egm://127.0.0.1:0",
+        "egm",
+        &["--egm-mode", "path"],
+        &["--mode", "path", "--path-speed-mm-s", "40", "--path-length-mm", "300"],
+        tmp.path(),
+    );
+    assert_eq!(s["stop_reason"], "bead_end", "{s}");
+    assert!(s["mean_offset_mm"].as_f64().unwrap() < 0.1 && s["max_offset_mm"].as_f64().unwrap() < 0.6, "{s}");
+    assert!(emu["max_lateral_mm"].as_f64().unwrap() <= 5.0, "{emu}");
+}
+
+#[test]
+fn a_lossy_link_still_tracks_and_logs_what_it_saw() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (s, _) = through(
+        "rsi://127.0.0.1:0",
+        "rsi",
+        &[],
+        &["--drop", "0.2", "--duplicate", "0.05", "--reorder", "0.05", "--garbage", "0.05", "--seed", "0"],
+        tmp.path(),
+    );
+    assert_eq!(s["stop_reason"], "bead_end", "{s}");
+    assert!(s["mean_offset_mm"].as_f64().unwrap() < 0.1, "{s}");
+    let link: Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("run-rsi/link.json")).unwrap()).unwrap();
+    let st = &link["stats"];
+    assert!(
+        st["malformed"].as_u64().unwrap() > 0
+            && st["stale"].as_u64().unwrap() > 0
+            && st["skipped"].as_u64().unwrap() > 0,
+        "{st}"
+    );
+    let log = std::fs::read_to_string(tmp.path().join("run-rsi/log.jsonl")).unwrap();
+    assert!(log.contains("\"robot_events\"") && log.contains("\"malformed\""), "events in the run log");
+}
+
+#[test]
+fn bad_robot_arguments_are_clear_errors() {
+    for (arg, want) in
+        [("ftp://x:1", "unknown robot link"), ("egm://nowhere", "not a HOST:PORT"), ("egm", "expected sim")]
+    {
+        let o = bin().args(["track", "--robot", arg]).output().unwrap();
+        assert_eq!(o.status.code(), Some(2));
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(want), "{arg}: {e}");
+    }
+}

@@ -1,0 +1,290 @@
+//! RAPID socket messaging (issue #7), for ABB robots without EGM: a TCP
+//! line protocol at camera rate. The RAPID program (`robot/rapid/BeadTrack.mod`)
+//! connects to beadtrack, and per frame:
+//!
+//! ```text
+//! robot  -> beadtrack   POSE <seq> <x_mm> <y_mm> <z_mm> <rz_deg>
+//! beadtrack -> robot    MOVE <seq> <dx_mm> <dy_mm> <drz_deg>   (then the robot moves, fine point)
+//!                       HOLD <seq>                              (stay; ask again)
+//!                       STOP <seq> <reason>                     (end of the run)
+//! ```
+//!
+//! Poses are the camera tool's, in the workobject, as `CRobT(\Tool \WObj)`
+//! gives them; moves are relative, in the workobject. Lines are ASCII, end in
+//! `\n`, and are at most 80 characters: RAPID's string limit.
+
+use std::io::{BufRead, BufReader, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::time::{Duration, Instant};
+
+use beadtrack_core::{Move, Pose, RobotError, RobotLink};
+
+use crate::governor::Safety;
+use crate::link::LinkEvent;
+
+/// Longest line either side may send (RAPID's `string` holds 80 characters).
+pub const MAX_LINE: usize = 80;
+
+/// A line from the robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseLine {
+    /// The robot's counter.
+    pub seq: u64,
+    /// The camera pose in the workobject.
+    pub pose: Pose,
+    /// Height, mm (reported, not corrected).
+    pub z_mm: f64,
+}
+
+/// Parses `POSE <seq> <x> <y> <z> <rz>`.
+pub fn parse_pose(line: &str) -> Result<PoseLine, String> {
+    if line.len() > MAX_LINE {
+        return Err(format!("a line of {} characters (at most {MAX_LINE})", line.len()));
+    }
+    let mut f = line.split_ascii_whitespace();
+    if f.next() != Some("POSE") {
+        return Err(format!("`{}`: expected POSE <seq> <x> <y> <z> <rz>", line.trim()));
+    }
+    let seq =
+        f.next().and_then(|s| s.parse::<u64>().ok()).ok_or_else(|| format!("`{}`: no sequence number", line.trim()))?;
+    let mut v = [0.0; 4];
+    for (i, name) in ["x", "y", "z", "rz"].iter().enumerate() {
+        v[i] = f
+            .next()
+            .and_then(|s| s.parse::<f64>().ok())
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| format!("`{}`: {name} missing or not a finite number", line.trim()))?;
+    }
+    if f.next().is_some() {
+        return Err(format!("`{}`: more than six fields", line.trim()));
+    }
+    Ok(PoseLine { seq, pose: Pose::new(v[0], v[1], v[3]), z_mm: v[2] })
+}
+
+/// The RAPID socket link: beadtrack listens, the robot connects.
+#[derive(Debug)]
+pub struct RapidLink {
+    listener: TcpListener,
+    conn: Option<(BufReader<TcpStream>, TcpStream)>,
+    safety: Safety,
+    connect_timeout: Duration,
+    last: Option<PoseLine>,
+    events: Vec<LinkEvent>,
+    /// Lines from the robot that could not be read.
+    pub malformed: u64,
+    /// Frames served.
+    pub frames: u64,
+}
+
+impl RapidLink {
+    /// Listens on `addr` (port 0 picks one).
+    pub fn bind(addr: SocketAddr, safety: Safety, connect_timeout_s: f64) -> std::io::Result<RapidLink> {
+        let listener = TcpListener::bind(addr)?;
+        listener.set_nonblocking(true)?;
+        Ok(RapidLink {
+            listener,
+            conn: None,
+            safety,
+            connect_timeout: Duration::from_secs_f64(connect_timeout_s),
+            last: None,
+            events: Vec::new(),
+            malformed: 0,
+            frames: 0,
+        })
+    }
+
+    /// The listening address.
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    /// Events so far (each returned once).
+    pub fn take_events(&mut self) -> Vec<LinkEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn connection(&mut self) -> Result<&mut (BufReader<TcpStream>, TcpStream), RobotError> {
+        if self.conn.is_none() {
+            let deadline = Instant::now() + self.connect_timeout;
+            let stream = loop {
+                match self.listener.accept() {
+                    Ok((s, _)) => break s,
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                        if Instant::now() >= deadline {
+                            return Err(RobotError::Link(format!(
+                                "no RAPID connection within {:?}; check the module's BEADTRACK_HOST and BEADTRACK_PORT",
+                                self.connect_timeout
+                            )));
+                        }
+                        std::thread::sleep(Duration::from_millis(5));
+                    }
+                    Err(e) => return Err(RobotError::Link(format!("accept: {e}"))),
+                }
+            };
+            let io = |e: std::io::Error| RobotError::Link(format!("RAPID socket: {e}"));
+            stream.set_nonblocking(false).map_err(io)?;
+            stream.set_nodelay(true).map_err(io)?;
+            stream
+                .set_read_timeout(Some(Duration::from_secs_f64(self.safety.link_lost_s.max(0.1) * 10.0)))
+                .map_err(io)?;
+            let reader = BufReader::new(stream.try_clone().map_err(io)?);
+            self.conn = Some((reader, stream));
+        }
+        self.conn.as_mut().ok_or_else(|| RobotError::Link("no RAPID connection".into()))
+    }
+
+    fn send(&mut self, line: &str) -> Result<(), RobotError> {
+        let (_, w) = self.connection()?;
+        w.write_all(line.as_bytes())
+            .and_then(|()| w.write_all(b"\n"))
+            .map_err(|e| RobotError::Link(format!("RAPID socket: {e}")))
+    }
+
+    /// Tells the robot the run is over.
+    pub fn stop(&mut self, reason: &str) {
+        let seq = self.last.map_or(0, |l| l.seq);
+        let reason: String = reason.chars().filter(char::is_ascii_alphanumeric).take(40).collect();
+        let _ = self.send(&format!("STOP {seq} {reason}"));
+    }
+}
+
+impl RobotLink for RapidLink {
+    fn current_pose(&mut self) -> Result<Pose, RobotError> {
+        loop {
+            let mut line = String::new();
+            let (r, _) = self.connection()?;
+            // Read at most one line of MAX_LINE (+ a CR LF), so that a hostile peer cannot grow it.
+            let n = std::io::Read::take(&mut *r, (MAX_LINE + 2) as u64)
+                .read_line(&mut line)
+                .map_err(|e| RobotError::Link(format!("RAPID socket: {e}")))?;
+            if n == 0 {
+                return Err(RobotError::Link("the robot closed the RAPID connection".into()));
+            }
+            if !line.ends_with('\n') {
+                // Oversized or cut: drop the rest of the line.
+                let mut rest = Vec::new();
+                let _ = std::io::Read::take(&mut *r, 64 * 1024).read_until(b'\n', &mut rest);
+                self.malformed += 1;
+                self.events.push(LinkEvent::malformed(format!("a line over {MAX_LINE} characters: held")));
+                self.send("HOLD 0")?;
+                continue;
+            }
+            match parse_pose(line.trim_end()) {
+                Ok(p) => {
+                    self.last = Some(p);
+                    self.frames += 1;
+                    return Ok(p.pose);
+                }
+                Err(e) => {
+                    self.malformed += 1;
+                    self.events.push(LinkEvent::malformed(format!("{e}: held")));
+                    self.send("HOLD 0")?;
+                }
+            }
+        }
+    }
+
+    fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
+        let seq = self.last.map_or(0, |l| l.seq);
+        if !m.is_finite() {
+            self.events.push(LinkEvent::rejected(format!("move {m:?} is not finite: refused, holding")));
+            self.send(&format!("HOLD {seq}"))?;
+            return Err(RobotError::NonFinite(m));
+        }
+        let mut m = m;
+        let len = m.dx_mm.hypot(m.dy_mm);
+        let cap = self.safety.max_move_per_frame_mm;
+        if len > cap {
+            self.events
+                .push(LinkEvent::clamped(format!("move of {len:.2} mm shortened to the {cap} mm per-frame limit")));
+            m.dx_mm *= cap / len;
+            m.dy_mm *= cap / len;
+        }
+        let turn = self.safety.max_turn_deg_s.max(0.0);
+        m.dtheta_deg = m.dtheta_deg.clamp(-turn, turn);
+        self.send(&format!("MOVE {seq} {:.3} {:.3} {:.3}", m.dx_mm, m.dy_mm, m.dtheta_deg))
+    }
+}
+
+/// A robot that speaks the RAPID protocol, as the module does: for tests and
+/// `beadtrack robot-emulator rapid`. Returns the frames served and the final pose.
+pub fn emulate_robot(sensor: SocketAddr, start: Pose, max_frames: u64) -> std::io::Result<(u64, Pose)> {
+    let stream = TcpStream::connect(sensor)?;
+    stream.set_nodelay(true)?;
+    stream.set_read_timeout(Some(Duration::from_secs(30)))?;
+    let mut reader = BufReader::new(stream.try_clone()?);
+    let mut w = stream;
+    let mut pose = start;
+    let mut seq = 0;
+    while seq < max_frames {
+        seq += 1;
+        let line = format!("POSE {seq} {:.3} {:.3} {:.3} {:.3}\n", pose.x_mm, pose.y_mm, 300.0, pose.theta_deg);
+        debug_assert!(line.len() <= MAX_LINE + 1);
+        w.write_all(line.as_bytes())?;
+        let mut reply = String::new();
+        if reader.read_line(&mut reply)? == 0 {
+            break;
+        }
+        let f: Vec<&str> = reply.split_ascii_whitespace().collect();
+        match f.first().copied() {
+            Some("MOVE") if f.len() == 5 => {
+                let v: Vec<f64> = f[2..].iter().map(|s| s.parse().unwrap_or(0.0)).collect();
+                pose = pose.moved(Move::new(v[0], v[1], v[2]));
+            }
+            Some("HOLD") => {}
+            _ => break, // STOP, or anything else: the program ends
+        }
+    }
+    Ok((seq, pose))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pose_lines_parse_and_bad_ones_are_named() {
+        let p = parse_pose("POSE 7 12.5 -3.25 300 -15.5").unwrap();
+        assert_eq!((p.seq, p.pose, p.z_mm), (7, Pose::new(12.5, -3.25, -15.5), 300.0));
+        for (bad, why) in [
+            ("MOVE 1 2 3 4", "expected POSE"),
+            ("POSE x 1 2 3 4", "no sequence"),
+            ("POSE 1 1 2 3", "rz missing"),
+            ("POSE 1 nan 2 3 4", "x missing or not a finite"),
+            ("POSE 1 1 2 3 4 5", "more than six"),
+        ] {
+            let e = parse_pose(bad).unwrap_err();
+            assert!(e.contains(why), "{bad}: {e}");
+        }
+        assert!(parse_pose(&"POSE 1 ".repeat(20)).unwrap_err().contains("at most 80"));
+    }
+
+    #[test]
+    fn the_link_serves_a_robot_and_holds_on_garbage() {
+        let mut link = RapidLink::bind("127.0.0.1:0".parse().unwrap(), Safety::default(), 5.0).unwrap();
+        let addr = link.local_addr().unwrap();
+        let robot = std::thread::spawn(move || {
+            let mut s = TcpStream::connect(addr).unwrap();
+            let mut r = BufReader::new(s.try_clone().unwrap());
+            let mut reply = String::new();
+            for garbage in ["HELLO\n".to_string(), format!("{}\n", "x".repeat(200))] {
+                s.write_all(garbage.as_bytes()).unwrap();
+                reply.clear();
+                r.read_line(&mut reply).unwrap();
+                assert!(reply.starts_with("HOLD"), "{reply}");
+            }
+            s.write_all(b"POSE 1 10 20 300 0\n").unwrap();
+            reply.clear();
+            r.read_line(&mut reply).unwrap();
+            reply
+        });
+        assert_eq!(link.current_pose().unwrap(), Pose::new(10.0, 20.0, 0.0));
+        link.send_move(Move::new(30.0, 40.0, 0.0)).unwrap();
+        let reply = robot.join().unwrap();
+        // 50 mm asked, 10 mm allowed: shortened along its direction.
+        assert_eq!(reply.trim(), "MOVE 1 6.000 8.000 0.000");
+        assert_eq!(link.malformed, 2);
+        let kinds: Vec<&str> = link.take_events().iter().map(|e| e.kind).collect();
+        assert_eq!(kinds, ["malformed", "malformed", "clamped"]);
+    }
+}
