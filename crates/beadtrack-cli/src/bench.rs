@@ -81,6 +81,105 @@ pub struct BenchArgs {
     /// empty to skip.
     #[arg(long, value_delimiter = ',', default_value = "seq1a,seq2a,seq3")]
     tracking: Vec<String>,
+    /// Controller cycles of the robot-link latency run (EGM and RSI against
+    /// their emulators on loopback, with a detection load on the other core);
+    /// 0 to skip.
+    #[arg(long, default_value_t = 1250)]
+    link_cycles: u64,
+}
+
+/// Robot-link timing (issue #7): a link against its controller emulator for
+/// `cycles` cycles on loopback, while another thread runs detection flat out
+/// (the load a tracker puts on the machine) and the main thread commands
+/// small moves as a tracker would. Reports packet-to-reply and
+/// command-to-reply latencies.
+fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
+    use beadtrack_core::{Move, RobotLink};
+    use beadtrack_robot::emulator::{self, EgmController, EmulatorConfig, RobotProgram};
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    let loopback: std::net::SocketAddr = "127.0.0.1:0".parse()?;
+    let config = beadtrack_robot::LinkConfig::default();
+    let mut link = match protocol {
+        "egm" => beadtrack_robot::StreamLink::bind(
+            loopback,
+            beadtrack_robot::Mode::Pose,
+            config.clone(),
+            beadtrack_robot::egm::Egm::new(beadtrack_robot::egm::EgmMode::PoseGuidance),
+        )?,
+        _ => beadtrack_robot::StreamLink::bind(
+            loopback,
+            beadtrack_robot::Mode::Pose,
+            config.clone(),
+            beadtrack_robot::rsi::Rsi::new(config.rsi.clone()),
+        )?,
+    };
+    let emu_config = EmulatorConfig {
+        listen: loopback,
+        sensor: link.local_addr(),
+        cycle_s: 0.004,
+        cycles: Some(cycles),
+        program: RobotProgram::default(),
+        cell: config.cell,
+        faults: Default::default(),
+        quit_when_silent_s: None,
+    };
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let rsi = config.rsi.clone();
+    let emu = {
+        let stop = stop.clone();
+        let p = protocol.to_string();
+        std::thread::spawn(move || {
+            let stop_emu = std::sync::Arc::new(AtomicBool::new(false));
+            let r = if p == "egm" {
+                emulator::run(&emu_config, &mut EgmController { path: false }, &stop_emu)
+            } else {
+                emulator::run(&emu_config, &mut beadtrack_robot::rsi::RsiController::new(rsi, 4), &stop_emu)
+            };
+            stop.store(true, Ordering::Relaxed);
+            r
+        })
+    };
+    let frames = std::sync::Arc::new(AtomicU64::new(0));
+    let load = {
+        let (stop, frames) = (stop.clone(), frames.clone());
+        std::thread::spawn(move || -> Result<()> {
+            let mut det = Detector::new(DetectConfig::from_toml(OPENCV_BENCH_TOML)?)?;
+            let frame = beadtrack_core::AnyFrame::U16(beadtrack_sim::synthetic::bench_frame(320, 256, 0));
+            while !stop.load(Ordering::Relaxed) {
+                det.detect(&frame)?;
+                frames.fetch_add(1, Ordering::Relaxed);
+            }
+            Ok(())
+        })
+    };
+    let started = std::time::Instant::now();
+    let mut commands = 0u64;
+    let mut sign = 1.0;
+    while !stop.load(Ordering::Relaxed) {
+        if link.current_pose().is_err() {
+            break;
+        }
+        sign = -sign;
+        if link.send_move(Move::new(0.5 * sign, 0.25, 0.0)).is_err() {
+            break;
+        }
+        commands += 1;
+    }
+    let report = emu.join().map_err(|_| anyhow::anyhow!("emulator thread panicked"))??;
+    load.join().map_err(|_| anyhow::anyhow!("load thread panicked"))??;
+    let secs = started.elapsed().as_secs_f64();
+    let stats = link.stats();
+    Ok(json!({
+        "protocol": protocol,
+        "cycles": report.cycles,
+        "replies": stats.replies,
+        "missing": report.missing,
+        "late": report.late,
+        "commands": commands,
+        "packet_to_reply_us": stats.latency,
+        "command_to_reply_us": stats.command_to_reply,
+        "load_detections_per_s": frames.load(Ordering::Relaxed) as f64 / secs,
+    }))
 }
 
 /// Per-frame cost of tracking on a scenario's frames: the vision core alone
@@ -371,6 +470,14 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
         eprintln!("timing tracking on simulated runs ({} frames per scenario)...", args.n);
     }
     let tracking = time_tracking(&args.tracking, args.n, args.warmup)?;
+    if !args.json && args.link_cycles > 0 {
+        eprintln!("timing the robot links ({} cycles each, under a detection load)...", args.link_cycles);
+    }
+    let links = if args.link_cycles > 0 {
+        ["egm", "rsi"].iter().map(|p| time_link(p, args.link_cycles)).collect::<Result<Vec<_>>>()?
+    } else {
+        Vec::new()
+    };
     let python = find_python(&args);
     let script = find_script(&args);
     let opencv = match (args.opencv, &script) {
@@ -420,6 +527,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
         "ratios": ratios,
         "render": render,
         "tracking": tracking,
+        "links": links,
     });
     if args.json {
         println!("{report}");

@@ -164,6 +164,8 @@ pub struct LinkStats {
     pub held_cycles: u64,
     /// Packet-to-reply latency.
     pub latency: LatencySummary,
+    /// From the tracker's command to the first reply that carries it.
+    pub command_to_reply: LatencySummary,
     /// Events dropped because the event log was full.
     pub events_dropped: u64,
 }
@@ -178,7 +180,7 @@ pub(crate) struct Shared {
     /// The newest feedback pose, when it came, and the path correction in force then.
     pub feedback: Mutex<Option<(Pose, Instant, f64)>>,
     pub fresh: Condvar,
-    pub stats: Mutex<(LinkStats, Latency)>,
+    pub stats: Mutex<(LinkStats, Latency, Latency)>,
     pub events: Mutex<Vec<LinkEvent>>,
     pub stop: AtomicBool,
     pub lost: AtomicBool,
@@ -196,7 +198,7 @@ impl Shared {
             command: Mutex::new(None),
             feedback: Mutex::new(None),
             fresh: Condvar::new(),
-            stats: Mutex::new((LinkStats::default(), Latency::default())),
+            stats: Mutex::new((LinkStats::default(), Latency::default(), Latency::default())),
             events: Mutex::new(Vec::new()),
             stop: AtomicBool::new(false),
             lost: AtomicBool::new(false),
@@ -221,7 +223,7 @@ impl Shared {
 
     pub fn with_stats(&self, f: impl FnOnce(&mut LinkStats, &mut Latency)) {
         let mut g = lock(&self.stats);
-        let (s, l) = &mut *g;
+        let (s, l, _) = &mut *g;
         f(s, l);
     }
 
@@ -399,6 +401,7 @@ impl StreamLink {
         let g = lock(&self.shared.stats);
         let mut s = g.0.clone();
         s.latency = g.1.summary();
+        s.command_to_reply = g.2.summary();
         s
     }
 
@@ -575,6 +578,7 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
     let mut governor: Option<Governor> = None;
     let mut last_seq: Option<u64> = None;
     let mut seq_step: Option<u64> = None;
+    let mut carried: Option<u64> = None;
     let mut last_packet = Instant::now();
     let mut last_cycle: Option<Instant> = None;
     while !shared.stop.load(Ordering::Relaxed) {
@@ -672,6 +676,13 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
         protocol.encode(&packet, out, &cell, age_ms, &mut reply);
         let sent = socket.send_to(&reply, from).is_ok();
         let held = gov.holding();
+        if sent
+            && let Some(c) = command
+            && carried != Some(c.seq)
+        {
+            carried = Some(c.seq);
+            lock(&shared.stats).2.record(c.at.elapsed());
+        }
         shared.with_stats(|s, l| {
             s.packets += 1;
             if sent {
