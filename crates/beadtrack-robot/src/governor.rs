@@ -260,3 +260,105 @@ impl Governor {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn command(seq: u64, at: Instant, target: Pose, lateral_mm: f64, bead_angle_deg: Option<f64>) -> Command {
+        Command { seq, at, target, lateral_mm, bead_angle_deg, hold: false }
+    }
+
+    const DT: f64 = 0.004;
+
+    proptest! {
+        /// Whatever the commands (NaN, huge, jumping), every cycle's output is
+        /// finite, moves at most the per-cycle clamp, and stays within the caps.
+        #[test]
+        fn outputs_stay_finite_and_within_every_cap(
+            targets in proptest::collection::vec((-1e4f64..1e4, -1e4f64..1e4, -720f64..720.0, any::<bool>()), 1..40),
+            lateral in proptest::collection::vec(-50f64..50.0, 1..40),
+        ) {
+            let safety = Safety::default();
+            let t0 = Instant::now();
+            let mut pose = Governor::new(safety, Control::default(), Output::Pose(Pose::default()), Pose::default());
+            let mut path = Governor::new(safety, Control { ki_per_s2: 40.0, feed_forward: true, ..Control::default() }, Output::Lateral(0.0), Pose::default());
+            let mut events = Vec::new();
+            let (mut prev_p, mut prev_l) = (Pose::default(), 0.0);
+            for (k, &(x, y, t, nan)) in targets.iter().enumerate() {
+                let now = t0 + Duration::from_secs_f64(DT * k as f64);
+                let x = if nan { f64::NAN } else { x };
+                let c = command(k as u64, now, Pose::new(x, y, t), lateral[k % lateral.len()], Some(t));
+                for _ in 0..5 {
+                    let Output::Pose(p) = pose.cycle(Some(&c), now, DT, DT, &mut events) else { unreachable!() };
+                    prop_assert!(p.is_finite());
+                    let step = (p.x_mm - prev_p.x_mm).hypot(p.y_mm - prev_p.y_mm);
+                    prop_assert!(step <= safety.max_speed_mm_s * DT + 1e-9, "step {step}");
+                    prop_assert!((p.theta_deg - prev_p.theta_deg).abs() <= safety.max_turn_deg_s * DT + 1e-9);
+                    prop_assert!(p.x_mm.hypot(p.y_mm) <= safety.max_distance_from_start_mm + 1e-6);
+                    prev_p = p;
+                    let Output::Lateral(l) = path.cycle(Some(&c), now, DT, DT, &mut events) else { unreachable!() };
+                    prop_assert!(l.is_finite() && l.abs() <= safety.max_path_correction_mm + 1e-12);
+                    prop_assert!((l - prev_l).abs() <= safety.max_speed_mm_s * DT + 1e-9);
+                    prev_l = l;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_watchdog_holds_a_stale_command_and_lets_go_on_a_fresh_one() {
+        let safety = Safety { watchdog_cycles: 10, ..Safety::default() };
+        let mut g = Governor::new(safety, Control::default(), Output::Lateral(0.0), Pose::default());
+        let t0 = Instant::now();
+        let mut events = Vec::new();
+        let c = command(1, t0, Pose::default(), 2.0, None);
+        for k in 0..200 {
+            g.cycle(Some(&c), t0 + Duration::from_secs_f64(DT * f64::from(k)), DT, DT, &mut events);
+        }
+        // Held after 10 cycles: it moved only 10 cycles' worth towards 2 mm.
+        let Output::Lateral(l) = g.output() else { unreachable!() };
+        assert!(g.holding() && l > 0.0 && l < 2.0, "{l}");
+        assert_eq!(events.iter().filter(|e| e.kind == "watchdog").count(), 1, "{events:?}");
+        let later = t0 + Duration::from_secs(1);
+        let c = command(2, later, Pose::default(), 2.0, None);
+        for k in 0..200 {
+            g.cycle(Some(&c), later + Duration::from_secs_f64(DT * f64::from(k) / 20.0), DT, DT, &mut events);
+        }
+        assert!(!g.holding());
+        assert_eq!(events.iter().filter(|e| e.kind == "watchdog").count(), 2);
+    }
+
+    /// Lateral error of a ramp (the bead drifting sideways at `rate` mm/s) after 2 s.
+    fn ramp_error(control: Control, rate: f64) -> f64 {
+        let safety = Safety { watchdog_cycles: 10_000, ..Safety::default() };
+        let mut g = Governor::new(safety, control, Output::Lateral(0.0), Pose::default());
+        let t0 = Instant::now();
+        let angle = (rate / control.path_speed_mm_s).asin().to_degrees();
+        let mut events = Vec::new();
+        let mut out = 0.0;
+        for k in 0..500u32 {
+            let t = DT * f64::from(k);
+            let now = t0 + Duration::from_secs_f64(t);
+            let c = command(u64::from(k), now, Pose::default(), rate * t, Some(angle));
+            if let Output::Lateral(l) = g.cycle(Some(&c), now, DT, DT, &mut events) {
+                out = l;
+            }
+        }
+        rate * DT * 499.0 - out
+    }
+
+    #[test]
+    fn integral_and_feed_forward_remove_the_lag_on_a_ramp() {
+        let p = Control::default();
+        let lag_p = ramp_error(p, 1.0);
+        // A P law lags a ramp by rate / kp.
+        assert!((lag_p - 1.0 / p.kp_per_s).abs() < 0.01, "{lag_p}");
+        let lag_pi = ramp_error(Control { ki_per_s2: 100.0, ..p }, 1.0);
+        let lag_ff = ramp_error(Control { feed_forward: true, ..p }, 1.0);
+        assert!(lag_pi.abs() < 0.2 * lag_p, "PI: {lag_pi} vs P {lag_p}");
+        // Feed-forward leaves at most one cycle of the ramp (1 mm/s × 4 ms).
+        assert!(lag_ff.abs() <= DT + 1e-9, "feed-forward: {lag_ff} vs P {lag_p}");
+    }
+}

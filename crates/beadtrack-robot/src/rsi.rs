@@ -256,8 +256,9 @@ impl Protocol for Rsi {
     }
 
     fn is_restart(&self, last: u64, seq: u64) -> bool {
-        // A new RSI session starts a new IPOC; any big jump back is one.
-        seq + 10_000 < last
+        // IPOC counts milliseconds: a reordered packet is a cycle or two old;
+        // more than 200 ms back is a new RSI session.
+        seq + 200 < last
     }
 }
 
