@@ -122,8 +122,8 @@ fn a_slow_tracker_makes_the_link_hold_and_say_so() {
         let stats = case.link.stats();
         assert!(stats.held_cycles > 50, "{}: {stats:?}", case.name);
         assert!(case.link.take_events().iter().any(|e| e.kind == "watchdog"), "{}", case.name);
-        // It held: the robot stopped short of the 5 mm target, after 25 cycles' worth (25 × 0.2 mm).
-        assert!(report.final_pose.x_mm < 5.0 + 1e-6 && report.final_pose.x_mm <= 5.2, "{}: {report:?}", case.name);
+        // It corrected towards the target, then held: never past it.
+        assert!(report.final_pose.x_mm > 0.5 && report.final_pose.x_mm <= 5.0 + 1e-6, "{}: {report:?}", case.name);
         assert_eq!((report.missing, report.non_finite), (0, 0), "{}: {report:?}", case.name);
     }
 }
