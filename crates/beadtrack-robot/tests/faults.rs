@@ -87,6 +87,8 @@ fn broken_packets_are_counted_logged_and_not_answered() {
             assert!(sock.recv(&mut buf).is_err(), "{}: answered a {what} packet", case.name);
         }
         good(&sock, &mut case.controller);
+        // The link counts a reply just after sending it.
+        std::thread::sleep(Duration::from_millis(20));
         let stats = case.link.stats();
         assert_eq!(stats.malformed, case.broken.len() as u64, "{}: {stats:?}", case.name);
         assert_eq!(stats.replies, 2, "{}", case.name);
