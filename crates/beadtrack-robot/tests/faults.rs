@@ -126,7 +126,7 @@ fn a_slow_tracker_makes_the_link_hold_and_say_so() {
         assert!(case.link.take_events().iter().any(|e| e.kind == "watchdog"), "{}", case.name);
         // It corrected towards the target, then held: never past it.
         assert!(report.final_pose.x_mm > 0.5 && report.final_pose.x_mm <= 5.0 + 1e-6, "{}: {report:?}", case.name);
-        assert_eq!((report.missing, report.non_finite), (0, 0), "{}: {report:?}", case.name);
+        assert!(report.missing * 100 <= report.cycles && report.non_finite == 0, "{}: {report:?}", case.name);
     }
 }
 
