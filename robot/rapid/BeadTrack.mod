@@ -34,6 +34,8 @@ MODULE BeadTrack
         VAR num drz;
         VAR bool ok;
 
+        ! Small turns add up over a bead: do not stop on a configuration change.
+        ConfL\Off;
         SocketClose sock;
         SocketCreate sock;
         SocketConnect sock,BEADTRACK_HOST,BEADTRACK_PORT\Time:=10;
@@ -42,7 +44,7 @@ MODULE BeadTrack
             seq:=seq+1;
             SocketSend sock\Str:="POSE "+NumToStr(seq,0)+" "+NumToStr(here.trans.x,3)+" "+NumToStr(here.trans.y,3)+" "
                 +NumToStr(here.trans.z,3)+" "+NumToStr(EulerZYX(\Z,here.rot),3)+"\0A";
-            SocketReceive sock\Str:=reply\Time:=5;
+            reply:=ReceiveLine();
             kind:=NextField(reply);
             TEST kind
             CASE "MOVE":
@@ -56,29 +58,48 @@ MODULE BeadTrack
                     here.rot:=OrientZYX(drz,0,0)*here.rot;
                     MoveL here,vTrack,fine,tCamera\WObj:=wobjPlate;
                 ELSE
-                    TPWrite "beadtrack: move refused: "+reply;
+                    TPWrite "beadtrack: move refused (beyond MAX_STEP_MM or MAX_TURN_DEG)";
                 ENDIF
             CASE "HOLD":
                 ! Stay, and ask again with the next frame.
             CASE "STOP":
-                TPWrite "beadtrack: stop: "+reply;
+                TPWrite "beadtrack: stop";
+                TPWrite reply;
                 SocketClose sock;
                 RETURN;
             DEFAULT:
-                TPWrite "beadtrack: unknown reply: "+kind;
+                TPWrite "beadtrack: unknown reply";
+                TPWrite kind;
                 SocketClose sock;
                 RETURN;
             ENDTEST
         ENDWHILE
     ERROR
         IF ERRNO=ERR_SOCK_TIMEOUT THEN
-            TPWrite "beadtrack: no reply within 5 s; stopping";
+            TPWrite "beadtrack: socket timeout (no connection or no reply); stopping";
         ELSEIF ERRNO=ERR_SOCK_CLOSED THEN
             TPWrite "beadtrack: the connection closed";
+        ELSE
+            TPWrite "beadtrack: error "\Num:=ERRNO;
         ENDIF
         SocketClose sock;
         RETURN;
     ENDPROC
+
+    ! One reply line: reads until it ends in LF (TCP may deliver it in parts).
+    FUNC string ReceiveLine()
+        VAR string line:="";
+        VAR string part;
+        WHILE StrFind(line,1,"\0A")>StrLen(line) DO
+            SocketReceive sock\Str:=part\Time:=5;
+            IF StrLen(line)+StrLen(part)>80 THEN
+                ! Too long for a reply: treated as unknown.
+                RETURN "?";
+            ENDIF
+            line:=line+part;
+        ENDWHILE
+        RETURN line;
+    ENDFUNC
 
     ! The first space-separated field of s (without its end of line); s keeps the rest.
     FUNC string NextField(INOUT string s)

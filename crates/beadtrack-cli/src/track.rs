@@ -58,6 +58,7 @@ impl JobConfig {
             None => (TRACK_TOML.to_string(), "configs/track.toml".to_string()),
         };
         let cfg: JobConfig = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
+        cfg.robot.validate().map_err(|e| anyhow::anyhow!("in config {origin}: {e}"))?;
         cfg.detect.validate().with_context(|| format!("in config {origin}"))?;
         cfg.tracker.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
         cfg.beadtrack.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
@@ -304,14 +305,17 @@ pub struct TrackArgs {
     /// path here (default: path.png in the run directory).
     #[arg(long, value_name = "PNG", requires = "plate_image")]
     overlay: Option<PathBuf>,
-    /// Where corrections go: `sim` (the simulated robot), or `egm://HOST:PORT`
-    /// to listen there for an ABB controller's EGM packets (UDP), e.g.
-    /// egm://0.0.0.0:6510 for the port of the controller's UDPUC device.
+    /// Where corrections go: `sim` (the simulated robot); `egm://HOST:PORT` to
+    /// listen there for an ABB controller's EGM packets (UDP, e.g.
+    /// egm://0.0.0.0:6510 for the port of the controller's UDPUC device);
+    /// `rsi://HOST:PORT` for a KUKA controller's RSI packets (UDP, the
+    /// IP_NUMBER/PORT of its RSI_EthernetConfig.xml); `rapid://HOST:PORT` for
+    /// the RAPID module in robot/rapid/ (TCP). See docs/robot.md.
     #[arg(long, value_name = "LINK", default_value = "sim", value_parser = crate::robot::parse_robot, conflicts_with = "plate_image")]
     robot: RobotArg,
-    /// EGM reply: `pose` (a target pose) or `path` (a lateral path correction).
-    #[arg(long, value_enum, default_value = "pose")]
-    egm_mode: EgmModeArg,
+    /// With egm://: reply with a target pose (`pose`, the default) or a lateral path correction (`path`).
+    #[arg(long, value_enum)]
+    egm_mode: Option<EgmModeArg>,
     /// Take the controller's first pose to be the scenario's start pose,
     /// instead of placing the workobject by `[robot.cell]`.
     #[arg(long)]
@@ -369,13 +373,16 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let cfg = JobConfig::load(a.config.as_deref())?;
     let scenario = sc.name.clone();
     let mut job = build_job(sc, &cfg, a.seed, a.tracker)?;
+    if a.egm_mode.is_some() && !matches!(a.robot, RobotArg::Egm(_)) {
+        bail!("--egm-mode is for --robot egm://HOST:PORT");
+    }
     if a.robot != RobotArg::Sim {
         let sim = SimRobot::new(job.sim.scenario(), job.sim.start_pose(a.seed), a.seed);
         let mut link = cfg.robot.clone();
         if a.anchor_start {
             link.anchor = Some(job.sim.start_pose(a.seed));
         }
-        job.robot = JobRobot::connect(&a.robot, a.egm_mode, &link, sim)?;
+        job.robot = JobRobot::connect(&a.robot, a.egm_mode.unwrap_or(EgmModeArg::Pose), &link, sim)?;
     }
     let robot_events = job.robot.event_tap();
     let dir =

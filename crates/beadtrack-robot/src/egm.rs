@@ -42,12 +42,16 @@ pub struct Egm {
     mode: EgmMode,
     seqno: u32,
     started: std::time::Instant,
+    /// The controller's first pose: targets keep its height and tilt.
+    start: Option<BasePose>,
+    /// The last target sent, for a reply when a target is not finite.
+    last: Option<EgmPose>,
 }
 
 impl Egm {
     /// The protocol in `mode`.
     pub fn new(mode: EgmMode) -> Egm {
-        Egm { mode, seqno: 0, started: std::time::Instant::now() }
+        Egm { mode, seqno: 0, started: std::time::Instant::now(), start: None, last: None }
     }
 }
 
@@ -64,6 +68,9 @@ fn base_pose(p: &EgmCartesian, q: &EgmQuaternion) -> Result<BasePose, String> {
     let v = [p.x, p.y, p.z, q.u0, q.u1, q.u2, q.u3];
     if v.iter().any(|x| !x.is_finite()) {
         return Err(format!("non-finite pose {v:?}"));
+    }
+    if [p.x, p.y, p.z].iter().any(|x| x.abs() > 1e5) {
+        return Err(format!("position {:?} mm is more than 100 m from the base", [p.x, p.y, p.z]));
     }
     let quat = nalgebra::Quaternion::new(q.u0, q.u1, q.u2, q.u3);
     let norm = quat.norm();
@@ -95,7 +102,9 @@ impl Protocol for Egm {
     fn decode(&mut self, bytes: &[u8]) -> Result<Packet, String> {
         let robot = EgmRobot::decode(bytes).map_err(|e| format!("not an EgmRobot: {e}"))?;
         let seq = robot.header.as_ref().and_then(|h| h.seqno).ok_or("EgmRobot without header.seqno")?;
-        Ok(Packet { seq: u64::from(seq), pose: feedback_pose(&robot)? })
+        let pose = feedback_pose(&robot)?;
+        self.start.get_or_insert(pose);
+        Ok(Packet { seq: u64::from(seq), pose })
     }
 
     fn encode(&mut self, _packet: &Packet, out: Output, cell: &Cell, age_ms: u32, buf: &mut Vec<u8>) {
@@ -103,16 +112,39 @@ impl Protocol for Egm {
         let tm = u32::try_from(self.started.elapsed().as_millis()).unwrap_or(u32::MAX);
         match (self.mode, out) {
             (EgmMode::PoseGuidance, Output::Pose(p)) => {
+                // beadtrack corrects x, y and the turn about z; the robot's own height
+                // and tilt at the start are kept.
+                let mut target = cell.to_base(p);
+                if let Some(s) = self.start {
+                    let yaw = |b: &BasePose| {
+                        let x = b.orient * nalgebra::Vector3::x();
+                        x.y.atan2(x.x)
+                    };
+                    let turn =
+                        nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), yaw(&target) - yaw(&s));
+                    target = BasePose {
+                        pos_mm: nalgebra::Vector3::new(target.pos_mm.x, target.pos_mm.y, s.pos_mm.z),
+                        orient: turn * s.orient,
+                    };
+                }
+                let finite =
+                    target.pos_mm.iter().all(|v| v.is_finite()) && target.orient.coords.iter().all(|v| v.is_finite());
+                let pose = if finite {
+                    egm_pose(&target)
+                } else {
+                    self.last.or_else(|| self.start.as_ref().map(egm_pose)).unwrap_or_default()
+                };
+                self.last = Some(pose);
                 let msg = EgmSensor {
                     header: Some(header(self.seqno, tm, MessageType::MsgtypeCorrection)),
-                    planned: Some(EgmPlanned { cartesian: Some(egm_pose(&cell.to_base(p))), ..Default::default() }),
+                    planned: Some(EgmPlanned { cartesian: Some(pose), ..Default::default() }),
                 };
                 msg.encode(buf).unwrap_or_default();
             }
             (_, out) => {
                 let lateral = match out {
-                    Output::Lateral(l) => l,
-                    Output::Pose(_) => 0.0,
+                    Output::Lateral(l) if l.is_finite() => l,
+                    _ => 0.0,
                 };
                 let msg = EgmSensorPathCorr {
                     header: Some(header(self.seqno, tm, MessageType::MsgtypePathCorrection)),
@@ -125,6 +157,11 @@ impl Protocol for Egm {
 
     fn is_restart(&self, last: u64, seq: u64) -> bool {
         // seqno is a u32 that a restarted controller begins again near 0.
-        seq < 100 && last > seq + 100
+        seq < 100 && last.saturating_sub(seq) > 100
+    }
+
+    fn on_restart(&mut self) {
+        self.start = None;
+        self.last = None;
     }
 }

@@ -164,14 +164,17 @@ impl Governor {
         events: &mut Vec<LinkEvent>,
     ) -> Output {
         let dt_s = dt_s.clamp(1e-4, cycle_s.max(1e-4));
-        if let Some(c) = command
-            && self.last_command != Some(c.seq)
-        {
-            self.last_command = Some(c.seq);
+        if let Some(c) = command {
+            if self.last_command != Some(c.seq) {
+                self.last_command = Some(c.seq);
+                if !c.is_finite() {
+                    events.push(LinkEvent::rejected(format!("command {} has a NaN or infinite value; holding", c.seq)));
+                }
+            }
+            // `at` is the command's last refresh: the tracker writes it, and refreshes it
+            // while it waits for the robot.
             if c.is_finite() {
                 self.fresh_at = Some(c.at);
-            } else {
-                events.push(LinkEvent::rejected(format!("command {} has a NaN or infinite value; holding", c.seq)));
             }
         }
         let usable = command.filter(|c| c.is_finite() && !c.hold);
@@ -181,12 +184,14 @@ impl Governor {
         if hold != self.holding {
             self.holding = hold;
             if hold && self.fresh_at.is_some() {
-                let why =
-                    if command.is_some_and(|c| c.hold) { "the tracker asked to hold" } else { "no fresh command" };
-                events.push(LinkEvent::watchdog(format!(
-                    "{why} for {} cycles: holding the correction",
-                    self.safety.watchdog_cycles
-                )));
+                let why = if command.is_some_and(|c| c.hold) {
+                    "the tracker asked to hold".to_string()
+                } else if command.is_some_and(|c| !c.is_finite()) {
+                    "a non-finite command".to_string()
+                } else {
+                    format!("no fresh command for {} cycles", self.safety.watchdog_cycles)
+                };
+                events.push(LinkEvent::watchdog(format!("{why}: holding the correction")));
             } else if !hold {
                 events.push(LinkEvent::watchdog("fresh commands again: correcting".into()));
             }
@@ -198,6 +203,7 @@ impl Governor {
             return self.out;
         }
         let Some(c) = usable else { return self.out };
+        let before = self.out;
         match self.out {
             Output::Pose(now_pose) => {
                 let mut target = c.target;
@@ -249,6 +255,15 @@ impl Governor {
                 let next = if ff == 0.0 && (v * dt_s).abs() > e.abs() { want } else { now_mm + v * dt_s };
                 self.out = Output::Lateral(next.clamp(-cap, cap));
             }
+        }
+        let finite = match self.out {
+            Output::Pose(p) => p.is_finite(),
+            Output::Lateral(l) => l.is_finite(),
+        };
+        if !finite {
+            // Cannot happen with validated limits and finite commands; never send it.
+            events.push(LinkEvent::rejected("the control law produced a non-finite correction: held".into()));
+            self.out = before;
         }
         self.out
     }

@@ -160,6 +160,8 @@ pub struct LinkStats {
     pub skipped: u64,
     /// Times the controller restarted its sequence.
     pub restarts: u64,
+    /// Packets from a host other than the controller's, ignored.
+    pub foreign: u64,
     /// Cycles answered while holding.
     pub held_cycles: u64,
     /// Packet-to-reply latency.
@@ -307,6 +309,57 @@ impl Default for LinkConfig {
     }
 }
 
+impl LinkConfig {
+    /// Checks every value, so that the link thread cannot meet a NaN, a
+    /// negative limit or an absurd time.
+    pub fn validate(&self) -> Result<(), String> {
+        let s = &self.safety;
+        let c = &self.control;
+        let positive = [
+            ("safety.max_move_per_frame_mm", s.max_move_per_frame_mm),
+            ("safety.max_speed_mm_s", s.max_speed_mm_s),
+            ("safety.max_turn_deg_s", s.max_turn_deg_s),
+            ("safety.max_path_correction_mm", s.max_path_correction_mm),
+            ("safety.max_distance_from_start_mm", s.max_distance_from_start_mm),
+            ("safety.link_lost_s", s.link_lost_s),
+            ("settle_mm", self.settle_mm),
+            ("settle_timeout_s", self.settle_timeout_s),
+            ("connect_timeout_s", self.connect_timeout_s),
+            ("cycle_s", self.cycle_s),
+            ("frame_period_s", self.frame_period_s),
+            ("control.kp_per_s", c.kp_per_s),
+            ("control.path_speed_mm_s", c.path_speed_mm_s),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0 && v <= 1e6) {
+                return Err(format!("[robot] {name} = {v}: must be a positive number (at most 1e6)"));
+            }
+        }
+        for (name, v) in [("control.ki_per_s2", c.ki_per_s2), ("control.kd", c.kd)] {
+            if !(v.is_finite() && (0.0..=1e6).contains(&v)) {
+                return Err(format!("[robot] {name} = {v}: must be 0 or a positive number"));
+            }
+        }
+        for (name, v) in [("cycle_s", self.cycle_s), ("safety.link_lost_s", s.link_lost_s)] {
+            if v > 3600.0 || (name == "cycle_s" && !(0.0005..=1.0).contains(&v)) {
+                return Err(format!("[robot] {name} = {v}: out of range"));
+            }
+        }
+        if s.watchdog_cycles == 0 {
+            return Err("[robot] safety.watchdog_cycles = 0: must be at least 1".into());
+        }
+        let cell = &self.cell;
+        if !(cell.workobject_origin_mm.iter().all(|v| v.is_finite() && v.abs() < 1e5)
+            && cell.workobject_rz_deg.is_finite()
+            && cell.camera_height_mm.is_finite()
+            && cell.camera_height_mm.abs() < 1e5)
+        {
+            return Err("[robot.cell]: every value must be a finite number, positions within 100 m".into());
+        }
+        Ok(())
+    }
+}
+
 /// One decoded controller packet.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Packet {
@@ -324,8 +377,11 @@ pub trait Protocol: Send + 'static {
     fn encode(&mut self, packet: &Packet, out: Output, cell: &Cell, age_ms: u32, buf: &mut Vec<u8>);
     /// Whether `seq` after `last` is a restart (a new sequence) rather than a stale packet.
     fn is_restart(&self, last: u64, seq: u64) -> bool {
-        seq + 1000 < last
+        last.saturating_sub(seq) > 1000
     }
+
+    /// Called when the controller restarts its sequence: forget per-session state.
+    fn on_restart(&mut self) {}
 }
 
 /// Largest datagram accepted; a bigger one is refused as oversized.
@@ -500,6 +556,10 @@ impl RobotLink for StreamLink {
                     self.shared.push_events(&mut e);
                     break;
                 }
+                // Waiting on the robot is not a silent tracker: keep the command fresh.
+                if let Some(c) = lock(&self.shared.command).as_mut() {
+                    c.at = Instant::now();
+                }
                 match self.wait_feedback(Some(fb.1), Duration::from_secs_f64(self.config.safety.link_lost_s)) {
                     Some(f) => fb = f,
                     None => return Err(RobotError::Link(format!("the controller stopped sending to {}", self.local))),
@@ -534,6 +594,13 @@ impl RobotLink for StreamLink {
             m.dx_mm *= k;
             m.dy_mm *= k;
         }
+        let turn = self.config.safety.max_turn_deg_s;
+        if m.dtheta_deg.abs() > turn {
+            let mut e =
+                vec![LinkEvent::clamped(format!("turn of {:.1} deg limited to {turn} deg per frame", m.dtheta_deg))];
+            self.shared.push_events(&mut e);
+            m.dtheta_deg = m.dtheta_deg.clamp(-turn, turn);
+        }
         let from = self.last_pose.ok_or_else(|| RobotError::Link("a move before the first pose".into()))?;
         let target = from.moved(m);
         // Path correction: move the path sideways by the bead's offset from the
@@ -549,7 +616,9 @@ impl RobotLink for StreamLink {
                     (dx.hypot(dy) > 5.0)
                         .then(|| (heading_deg - dy.atan2(dx).to_degrees() + 180.0).rem_euclid(360.0) - 180.0)
                 });
-                (self.frame_lateral_mm + e, angle)
+                // The per-frame limit holds for path corrections too.
+                let cap = self.config.safety.max_move_per_frame_mm;
+                (self.frame_lateral_mm + e.clamp(-cap, cap), angle)
             }
             (Mode::Path, None) => {
                 // No axis estimate yet: the move's sideways part, across the camera's heading.
@@ -579,28 +648,45 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
     let mut last_seq: Option<u64> = None;
     let mut seq_step: Option<u64> = None;
     let mut carried: Option<u64> = None;
+    let mut peer: Option<std::net::IpAddr> = None;
+    let mut foreign_events = 0u32;
+    let mut stale_run = 0u32;
     let mut last_packet = Instant::now();
     let mut last_cycle: Option<Instant> = None;
     while !shared.stop.load(Ordering::Relaxed) {
+        // Lost: no fresh packet from the controller for link_lost_s, whatever else arrives.
+        if governor.is_some()
+            && last_packet.elapsed().as_secs_f64() > config.safety.link_lost_s
+            && !shared.lost.swap(true, Ordering::Relaxed)
+        {
+            events.push(LinkEvent::other(
+                "lost",
+                format!("no fresh packet for {} s: link lost, the robot holds", config.safety.link_lost_s),
+            ));
+            shared.push_events(&mut events);
+            shared.fresh.notify_all();
+        }
         let (n, from) = match socket.recv_from(&mut buf) {
             Ok(r) => r,
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {
-                if governor.is_some()
-                    && last_packet.elapsed().as_secs_f64() > config.safety.link_lost_s
-                    && !shared.lost.swap(true, Ordering::Relaxed)
-                {
-                    events.push(LinkEvent::other(
-                        "lost",
-                        format!("no packet for {} s: link lost, the robot holds", config.safety.link_lost_s),
-                    ));
-                    shared.push_events(&mut events);
-                    shared.fresh.notify_all();
-                }
-                continue;
-            }
             Err(_) => continue,
         };
         let arrived = Instant::now();
+        // The first controller to speak is the controller: other hosts are ignored.
+        match peer {
+            Some(ip) if ip != from.ip() => {
+                shared.with_stats(|s, _| s.foreign += 1);
+                if foreign_events < 10 {
+                    foreign_events += 1;
+                    events.push(LinkEvent::other(
+                        "foreign",
+                        format!("a packet from {from}, not the controller {ip}: ignored"),
+                    ));
+                    shared.push_events(&mut events);
+                }
+                continue;
+            }
+            _ => {}
+        }
         if n > MAX_DATAGRAM {
             shared.with_stats(|s, _| s.malformed += 1);
             events.push(LinkEvent::malformed(format!("a datagram over {MAX_DATAGRAM} bytes from {from}: ignored")));
@@ -616,14 +702,7 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
                 continue;
             }
         };
-        last_packet = arrived;
-        if shared.lost.swap(false, Ordering::Relaxed) {
-            events.push(LinkEvent::other("lost", "packets again: link restored".into()));
-        }
-        if let Some(anchor) = config.anchor.take() {
-            cell = cell.anchored(&packet.pose, anchor);
-        }
-        let pose = cell.to_workobject(&packet.pose);
+        peer.get_or_insert(from.ip());
         let fresh = match last_seq {
             None => true,
             Some(last) if packet.seq > last => {
@@ -634,13 +713,17 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
                 seq_step = Some(step.min(diff));
                 let gap = diff / step.min(diff) - 1;
                 if gap > 0 {
-                    shared.with_stats(|s, _| s.skipped += gap);
+                    shared.with_stats(|s, _| s.skipped = s.skipped.saturating_add(gap));
                 }
                 true
             }
-            Some(last) if protocol.is_restart(last, packet.seq) => {
+            // A big jump back, or a run of packets that all look old, is a new sequence.
+            Some(last) if protocol.is_restart(last, packet.seq) || stale_run >= 25 => {
                 shared.with_stats(|s, _| s.restarts += 1);
                 events.push(LinkEvent::other("restart", format!("sequence restarted at {} (was {last})", packet.seq)));
+                protocol.on_restart();
+                governor = None;
+                seq_step = None;
                 true
             }
             Some(_) => {
@@ -648,6 +731,17 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
                 false
             }
         };
+        stale_run = if fresh { 0 } else { stale_run + 1 };
+        if fresh {
+            last_packet = arrived;
+            if shared.lost.swap(false, Ordering::Relaxed) {
+                events.push(LinkEvent::other("lost", "fresh packets again: link restored".into()));
+            }
+        }
+        if let Some(anchor) = config.anchor.take() {
+            cell = cell.anchored(&packet.pose, anchor);
+        }
+        let pose = cell.to_workobject(&packet.pose);
         let gov = governor.get_or_insert_with(|| {
             let out = match mode {
                 Mode::Pose => Output::Pose(pose),

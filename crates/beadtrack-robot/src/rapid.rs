@@ -69,6 +69,10 @@ pub struct RapidLink {
     safety: Safety,
     connect_timeout: Duration,
     last: Option<PoseLine>,
+    /// A POSE line read and not yet answered.
+    pending: bool,
+    /// Malformed lines in a row.
+    malformed_run: u32,
     events: Vec<LinkEvent>,
     /// Lines from the robot that could not be read.
     pub malformed: u64,
@@ -87,6 +91,8 @@ impl RapidLink {
             safety,
             connect_timeout: Duration::from_secs_f64(connect_timeout_s),
             last: None,
+            pending: false,
+            malformed_run: 0,
             events: Vec::new(),
             malformed: 0,
             frames: 0,
@@ -124,9 +130,9 @@ impl RapidLink {
             let io = |e: std::io::Error| RobotError::Link(format!("RAPID socket: {e}"));
             stream.set_nonblocking(false).map_err(io)?;
             stream.set_nodelay(true).map_err(io)?;
-            stream
-                .set_read_timeout(Some(Duration::from_secs_f64(self.safety.link_lost_s.max(0.1) * 10.0)))
-                .map_err(io)?;
+            let timeout = Some(Duration::from_secs_f64(self.safety.link_lost_s.clamp(0.1, 360.0) * 10.0));
+            stream.set_read_timeout(timeout).map_err(io)?;
+            stream.set_write_timeout(timeout).map_err(io)?;
             let reader = BufReader::new(stream.try_clone().map_err(io)?);
             self.conn = Some((reader, stream));
         }
@@ -134,10 +140,16 @@ impl RapidLink {
     }
 
     fn send(&mut self, line: &str) -> Result<(), RobotError> {
+        self.pending = false;
         let (_, w) = self.connection()?;
-        w.write_all(line.as_bytes())
-            .and_then(|()| w.write_all(b"\n"))
-            .map_err(|e| RobotError::Link(format!("RAPID socket: {e}")))
+        // One write, so that the line and its LF go out in one segment.
+        w.write_all(format!("{line}\n").as_bytes()).map_err(|e| RobotError::Link(format!("RAPID socket: {e}")))
+    }
+
+    fn event(&mut self, e: LinkEvent) {
+        if self.events.len() < 10_000 {
+            self.events.push(e);
+        }
     }
 
     /// Tells the robot the run is over.
@@ -150,34 +162,47 @@ impl RapidLink {
 
 impl RobotLink for RapidLink {
     fn current_pose(&mut self) -> Result<Pose, RobotError> {
+        if self.pending {
+            // The tracker decided not to move (a hold): the robot waits for an answer.
+            let seq = self.last.map_or(0, |l| l.seq);
+            self.send(&format!("HOLD {seq}"))?;
+        }
         loop {
-            let mut line = String::new();
+            let mut bytes = Vec::new();
             let (r, _) = self.connection()?;
-            // Read at most one line of MAX_LINE (+ a CR LF), so that a hostile peer cannot grow it.
+            // At most one line of MAX_LINE (+ CR LF), so that a hostile peer cannot grow it.
             let n = std::io::Read::take(&mut *r, (MAX_LINE + 2) as u64)
-                .read_line(&mut line)
+                .read_until(b'\n', &mut bytes)
                 .map_err(|e| RobotError::Link(format!("RAPID socket: {e}")))?;
             if n == 0 {
                 return Err(RobotError::Link("the robot closed the RAPID connection".into()));
             }
-            if !line.ends_with('\n') {
+            let parsed = if bytes.ends_with(b"\n") {
+                std::str::from_utf8(&bytes)
+                    .map_err(|_| "a line that is not ASCII".to_string())
+                    .and_then(|l| parse_pose(l.trim_end()))
+            } else {
                 // Oversized or cut: drop the rest of the line.
                 let mut rest = Vec::new();
                 let _ = std::io::Read::take(&mut *r, 64 * 1024).read_until(b'\n', &mut rest);
-                self.malformed += 1;
-                self.events.push(LinkEvent::malformed(format!("a line over {MAX_LINE} characters: held")));
-                self.send("HOLD 0")?;
-                continue;
-            }
-            match parse_pose(line.trim_end()) {
+                Err(format!("a line over {MAX_LINE} characters"))
+            };
+            match parsed {
                 Ok(p) => {
                     self.last = Some(p);
                     self.frames += 1;
+                    self.pending = true;
+                    self.malformed_run = 0;
                     return Ok(p.pose);
                 }
                 Err(e) => {
                     self.malformed += 1;
-                    self.events.push(LinkEvent::malformed(format!("{e}: held")));
+                    self.malformed_run += 1;
+                    self.event(LinkEvent::malformed(format!("{e}: held")));
+                    if self.malformed_run >= 100 {
+                        self.stop("malformed");
+                        return Err(RobotError::Link("100 malformed lines in a row from the robot: stopped".into()));
+                    }
                     self.send("HOLD 0")?;
                 }
             }
@@ -187,7 +212,7 @@ impl RobotLink for RapidLink {
     fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
         let seq = self.last.map_or(0, |l| l.seq);
         if !m.is_finite() {
-            self.events.push(LinkEvent::rejected(format!("move {m:?} is not finite: refused, holding")));
+            self.event(LinkEvent::rejected(format!("move {m:?} is not finite: refused, holding")));
             self.send(&format!("HOLD {seq}"))?;
             return Err(RobotError::NonFinite(m));
         }

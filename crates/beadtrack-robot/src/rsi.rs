@@ -98,6 +98,9 @@ fn read_xyzabc(e: &BytesStart<'_>, what: &str) -> Result<[f64; 6], String> {
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
         return Err(format!("<{what}>: {} is missing or not finite", ["X", "Y", "Z", "A", "B", "C"][i]));
     }
+    if v[..3].iter().any(|x| x.abs() > 1e5) || v[3..].iter().any(|x| x.abs() > 720.0) {
+        return Err(format!("<{what}>: {v:?} is out of range (100 m, 720 degrees)"));
+    }
     Ok(v)
 }
 
@@ -258,7 +261,12 @@ impl Protocol for Rsi {
     fn is_restart(&self, last: u64, seq: u64) -> bool {
         // IPOC counts milliseconds: a reordered packet is a cycle or two old;
         // more than 200 ms back is a new RSI session.
-        seq + 200 < last
+        last.saturating_sub(seq) > 200
+    }
+
+    fn on_restart(&mut self) {
+        self.start = None;
+        self.last_target = None;
     }
 }
 
@@ -289,7 +297,7 @@ impl ControllerProtocol for RsiController {
         }
         let [a, b, c] = rotation_to_abc(&pose.orient);
         let p = pose.pos_mm;
-        let ipoc = self.first_ipoc + (seq - 1) * self.ipoc_step;
+        let ipoc = self.first_ipoc.saturating_add(seq.saturating_sub(1).saturating_mul(self.ipoc_step));
         let cfg = &self.config;
         format!(
             "<Rob Type=\"KUKA\"><{e} X=\"{:.4}\" Y=\"{:.4}\" Z=\"{:.4}\" A=\"{a:.4}\" B=\"{b:.4}\" C=\"{c:.4}\" /><Delay D=\"0\" /><{i}>{ipoc}</{i}></Rob>",
@@ -305,7 +313,7 @@ impl ControllerProtocol for RsiController {
     fn parse_reply(&mut self, bytes: &[u8]) -> Result<Reply, String> {
         let cfg = &self.config;
         let f = parse(bytes, "Sen", Some(&cfg.sen_type), &cfg.correction_element, &cfg.ipoc_element)?;
-        let seq = f.ipoc.checked_sub(self.first_ipoc).map(|d| d / self.ipoc_step.max(1) + 1).unwrap_or(0);
+        let seq = f.ipoc.checked_sub(self.first_ipoc).map_or(0, |d| (d / self.ipoc_step.max(1)).saturating_add(1));
         let v = f.values;
         let correction = match cfg.correction {
             RsiCorrection::Relative => Correction::Increment([v[0], v[1], v[2], v[3]]),
