@@ -285,6 +285,25 @@ mod tests {
     }
 
     #[test]
+    fn a_frame_without_a_move_is_answered_with_hold() {
+        let mut link = RapidLink::bind("127.0.0.1:0".parse().unwrap(), Safety::default(), 5.0).unwrap();
+        let addr = link.local_addr().unwrap();
+        let robot = std::thread::spawn(move || {
+            let mut s = TcpStream::connect(addr).unwrap();
+            let mut r = BufReader::new(s.try_clone().unwrap());
+            s.write_all(b"POSE 1 0 0 300 0\n").unwrap();
+            let mut reply = String::new();
+            r.read_line(&mut reply).unwrap();
+            s.write_all(b"POSE 2 0 0 300 0\n").unwrap();
+            reply
+        });
+        link.current_pose().unwrap();
+        // The tracker held: no move; the next frame's read answers the robot first.
+        link.current_pose().unwrap();
+        assert_eq!(robot.join().unwrap().trim(), "HOLD 1");
+    }
+
+    #[test]
     fn the_link_serves_a_robot_and_holds_on_garbage() {
         let mut link = RapidLink::bind("127.0.0.1:0".parse().unwrap(), Safety::default(), 5.0).unwrap();
         let addr = link.local_addr().unwrap();

@@ -82,6 +82,12 @@ fn broken_packets_are_counted_logged_and_not_answered() {
             c.parse_reply(&buf[..n]).unwrap_or_else(|e| panic!("{name}: bad reply: {e}"))
         };
         good(&sock, &mut case.controller);
+        // Another host (127.0.0.2 is loopback too) is not the controller: ignored.
+        let other = UdpSocket::bind("127.0.0.2:0").unwrap();
+        other.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+        let p = case.controller.robot_packet(99, 0, &Cell::default().to_base(Pose::new(50.0, 0.0, 0.0)), true);
+        other.send_to(&p, to).unwrap();
+        assert!(other.recv(&mut buf).is_err(), "{}: answered a foreign host", case.name);
         for (what, bytes) in &case.broken {
             sock.send_to(bytes, to).unwrap();
             assert!(sock.recv(&mut buf).is_err(), "{}: answered a {what} packet", case.name);
@@ -92,6 +98,7 @@ fn broken_packets_are_counted_logged_and_not_answered() {
         let stats = case.link.stats();
         assert_eq!(stats.malformed, case.broken.len() as u64, "{}: {stats:?}", case.name);
         assert_eq!(stats.replies, 2, "{}", case.name);
+        assert_eq!(stats.foreign, 1, "{}", case.name);
         let events = case.link.take_events();
         assert_eq!(
             events.iter().filter(|e| e.kind == "malformed").count(),
