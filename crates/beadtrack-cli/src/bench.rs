@@ -110,7 +110,7 @@ fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
             loopback,
             beadtrack_robot::Mode::Pose,
             config.clone(),
-            beadtrack_robot::rsi::Rsi::new(config.rsi.clone()),
+            beadtrack_robot::rsi::Rsi::new(config.rsi.clone(), config.safety.max_speed_mm_s * config.cycle_s),
         )?,
     };
     let emu_config = EmulatorConfig {

@@ -145,8 +145,13 @@ impl JobRobot {
                 Ok(JobRobot::Rapid(Box::new(link)))
             }
             RobotArg::Rsi(addr) => {
-                let link = StreamLink::bind(*addr, Mode::Pose, config.clone(), Rsi::new(config.rsi.clone()))
-                    .with_context(|| format!("cannot listen for the RSI controller on {addr}"))?;
+                let link = StreamLink::bind(
+                    *addr,
+                    Mode::Pose,
+                    config.clone(),
+                    Rsi::new(config.rsi.clone(), config.safety.max_speed_mm_s * config.cycle_s),
+                )
+                .with_context(|| format!("cannot listen for the RSI controller on {addr}"))?;
                 eprintln!(
                     "beadtrack: RSI link ({:?} RKorr, Sen Type {}) listening on {}; waiting for the controller",
                     config.rsi.correction,

@@ -175,10 +175,15 @@ fn base_of(v: &[f64; 6]) -> BasePose {
     BasePose { pos_mm: Vector3::new(v[0], v[1], v[2]), orient: abc_to_rotation(v[3], v[4], v[5]) }
 }
 
+/// Share of the gap between the increments sent and `RIst` made up per cycle (relative mode).
+const RSI_RESYNC_PER_CYCLE: f64 = 0.05;
+
 /// The RSI protocol for [`crate::link::StreamLink`].
 #[derive(Debug)]
 pub struct Rsi {
     config: RsiConfig,
+    /// The per-cycle clamp, mm: no increment is longer.
+    max_step_mm: f64,
     /// The pose target last sent (relative mode sends the difference).
     last_target: Option<BasePose>,
     /// The controller's pose at the start (absolute mode).
@@ -186,9 +191,10 @@ pub struct Rsi {
 }
 
 impl Rsi {
-    /// The protocol with `config`.
-    pub fn new(config: RsiConfig) -> Rsi {
-        Rsi { config, last_target: None, start: None }
+    /// The protocol with `config`, each increment at most `max_step_mm` long
+    /// (the link's per-cycle clamp: `max_speed_mm_s` times the cycle).
+    pub fn new(config: RsiConfig, max_step_mm: f64) -> Rsi {
+        Rsi { config, max_step_mm, last_target: None, start: None }
     }
 }
 
@@ -227,7 +233,17 @@ impl Protocol for Rsi {
             (Some(t), RsiCorrection::Relative) => {
                 let last = self.last_target.unwrap_or(t);
                 self.last_target = Some(t);
-                let d = t.pos_mm - last.pos_mm;
+                // The target's step, plus a small share of the gap between where the
+                // increments sent so far should have put the robot and where it is: an
+                // increment whose reply was lost or late is made up within some tens of
+                // cycles, and a controller that lags a few cycles does not overshoot.
+                let drift = last.pos_mm - packet.pose.pos_mm;
+                let mut d = t.pos_mm - last.pos_mm + RSI_RESYNC_PER_CYCLE * drift;
+                let len = d.xy().norm();
+                if len > self.max_step_mm {
+                    d.x *= self.max_step_mm / len;
+                    d.y *= self.max_step_mm / len;
+                }
                 [d.x, d.y, d.z, wrap(yaw(&t) - yaw(&last)), 0.0, 0.0]
             }
             (Some(t), RsiCorrection::Absolute) => {
@@ -381,7 +397,7 @@ mod tests {
 
     #[test]
     fn replies_echo_the_ipoc_and_carry_the_increment() {
-        let mut rsi = Rsi::new(RsiConfig::default());
+        let mut rsi = Rsi::new(RsiConfig::default(), 1.0);
         let cell = Cell::default();
         let start = cell.to_base(beadtrack_core::Pose::new(0.0, 0.0, 0.0));
         let [a, b, c] = rotation_to_abc(&start.orient);

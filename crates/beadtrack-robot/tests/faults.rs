@@ -44,7 +44,7 @@ fn cases() -> Vec<Case> {
         },
         Case {
             name: "rsi",
-            link: StreamLink::bind(loopback(), Mode::Pose, cfg, Rsi::new(RsiConfig::default())).unwrap(),
+            link: StreamLink::bind(loopback(), Mode::Pose, cfg, Rsi::new(RsiConfig::default(), 0.2)).unwrap(),
             controller: Box::new(RsiController::new(RsiConfig::default(), 4)),
             broken: vec![
                 ("truncated XML", good_rsi[..good_rsi.len() / 2].to_vec()),
@@ -139,7 +139,8 @@ fn a_slow_tracker_makes_the_link_hold_and_say_so() {
 
 #[test]
 fn rsi_survives_loss_silence_and_a_restarted_ipoc() {
-    let link = StreamLink::bind(loopback(), Mode::Pose, LinkConfig::default(), Rsi::new(RsiConfig::default())).unwrap();
+    let link =
+        StreamLink::bind(loopback(), Mode::Pose, LinkConfig::default(), Rsi::new(RsiConfig::default(), 0.2)).unwrap();
     let config = EmulatorConfig {
         listen: loopback(),
         sensor: link.local_addr(),
