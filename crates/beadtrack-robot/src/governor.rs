@@ -48,6 +48,26 @@ impl Default for Safety {
     }
 }
 
+impl Safety {
+    /// `m` within the per-frame limits: shortened along its direction to
+    /// `max_move_per_frame_mm`, its turn cut to `max_turn_deg_s`; each cut is an event.
+    pub fn limit_move(&self, mut m: beadtrack_core::Move, events: &mut Vec<LinkEvent>) -> beadtrack_core::Move {
+        let len = m.dx_mm.hypot(m.dy_mm);
+        let cap = self.max_move_per_frame_mm;
+        if len > cap {
+            events.push(LinkEvent::clamped(format!("move of {len:.2} mm shortened to the {cap} mm per-frame limit")));
+            m.dx_mm *= cap / len;
+            m.dy_mm *= cap / len;
+        }
+        let turn = self.max_turn_deg_s;
+        if m.dtheta_deg.abs() > turn {
+            events.push(LinkEvent::clamped(format!("turn of {:.1} deg limited to {turn} deg per frame", m.dtheta_deg)));
+            m.dtheta_deg = m.dtheta_deg.clamp(-turn, turn);
+        }
+        m
+    }
+}
+
 /// The control law, per axis: velocity = kp e + ki ∫e + kd de/dt (+ feed-forward).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -583,24 +583,9 @@ impl RobotLink for StreamLink {
             self.hold();
             return Err(RobotError::NonFinite(m));
         }
-        let mut m = m;
-        let len = m.dx_mm.hypot(m.dy_mm);
-        let cap = self.config.safety.max_move_per_frame_mm;
-        if len > cap {
-            let k = cap / len;
-            let mut e =
-                vec![LinkEvent::clamped(format!("move of {len:.2} mm shortened to the {cap} mm per-frame limit"))];
-            self.shared.push_events(&mut e);
-            m.dx_mm *= k;
-            m.dy_mm *= k;
-        }
-        let turn = self.config.safety.max_turn_deg_s;
-        if m.dtheta_deg.abs() > turn {
-            let mut e =
-                vec![LinkEvent::clamped(format!("turn of {:.1} deg limited to {turn} deg per frame", m.dtheta_deg))];
-            self.shared.push_events(&mut e);
-            m.dtheta_deg = m.dtheta_deg.clamp(-turn, turn);
-        }
+        let mut cuts = Vec::new();
+        let m = self.config.safety.limit_move(m, &mut cuts);
+        self.shared.push_events(&mut cuts);
         let from = self.last_pose.ok_or_else(|| RobotError::Link("a move before the first pose".into()))?;
         let target = from.moved(m);
         // Path correction: move the path sideways by the bead's offset from the

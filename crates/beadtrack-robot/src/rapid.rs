@@ -216,17 +216,11 @@ impl RobotLink for RapidLink {
             self.send(&format!("HOLD {seq}"))?;
             return Err(RobotError::NonFinite(m));
         }
-        let mut m = m;
-        let len = m.dx_mm.hypot(m.dy_mm);
-        let cap = self.safety.max_move_per_frame_mm;
-        if len > cap {
-            self.events
-                .push(LinkEvent::clamped(format!("move of {len:.2} mm shortened to the {cap} mm per-frame limit")));
-            m.dx_mm *= cap / len;
-            m.dy_mm *= cap / len;
+        let mut cuts = Vec::new();
+        let m = self.safety.limit_move(m, &mut cuts);
+        for e in cuts {
+            self.event(e);
         }
-        let turn = self.safety.max_turn_deg_s.max(0.0);
-        m.dtheta_deg = m.dtheta_deg.clamp(-turn, turn);
         self.send(&format!("MOVE {seq} {:.3} {:.3} {:.3}", m.dx_mm, m.dy_mm, m.dtheta_deg))
     }
 }
