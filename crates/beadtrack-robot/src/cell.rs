@@ -34,6 +34,14 @@ pub struct BasePose {
     pub orient: UnitQuaternion<f64>,
 }
 
+impl BasePose {
+    /// Heading of the tool's x axis (the image columns) about the base z axis, degrees.
+    pub fn yaw_deg(&self) -> f64 {
+        let x = self.orient * Vector3::x();
+        x.y.atan2(x.x).to_degrees()
+    }
+}
+
 impl Cell {
     fn workobject(&self) -> Isometry3<f64> {
         let [x, y, z] = self.workobject_origin_mm;
@@ -68,8 +76,7 @@ impl Cell {
 
     /// This cell with the workobject placed so that `base` is the workobject pose `at`.
     pub fn anchored(&self, base: &BasePose, at: Pose) -> Cell {
-        let x = base.orient * Vector3::x();
-        let rz_deg = x.y.atan2(x.x).to_degrees() - at.theta_deg;
+        let rz_deg = base.yaw_deg() - at.theta_deg;
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rz_deg.to_radians());
         let o = base.pos_mm - rot * Vector3::new(at.x_mm, at.y_mm, self.camera_height_mm);
         Cell {

@@ -116,12 +116,10 @@ impl Protocol for Egm {
                 // and tilt at the start are kept.
                 let mut target = cell.to_base(p);
                 if let Some(s) = self.start {
-                    let yaw = |b: &BasePose| {
-                        let x = b.orient * nalgebra::Vector3::x();
-                        x.y.atan2(x.x)
-                    };
-                    let turn =
-                        nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), yaw(&target) - yaw(&s));
+                    let turn = nalgebra::UnitQuaternion::from_axis_angle(
+                        &nalgebra::Vector3::z_axis(),
+                        (target.yaw_deg() - s.yaw_deg()).to_radians(),
+                    );
                     target = BasePose {
                         pos_mm: nalgebra::Vector3::new(target.pos_mm.x, target.pos_mm.y, s.pos_mm.z),
                         orient: turn * s.orient,

@@ -228,7 +228,6 @@ impl Protocol for Rsi {
             }
             Output::Lateral(_) => None,
         };
-        let yaw = |b: &BasePose| (b.orient * Vector3::x()).y.atan2((b.orient * Vector3::x()).x).to_degrees();
         let k = match (target, self.config.correction) {
             (Some(t), RsiCorrection::Relative) => {
                 let last = self.last_target.unwrap_or(t);
@@ -244,12 +243,12 @@ impl Protocol for Rsi {
                     d.x *= self.max_step_mm / len;
                     d.y *= self.max_step_mm / len;
                 }
-                [d.x, d.y, d.z, wrap(yaw(&t) - yaw(&last)), 0.0, 0.0]
+                [d.x, d.y, d.z, wrap(t.yaw_deg() - last.yaw_deg()), 0.0, 0.0]
             }
             (Some(t), RsiCorrection::Absolute) => {
                 let s = self.start.unwrap_or(t);
                 let d = t.pos_mm - s.pos_mm;
-                [d.x, d.y, d.z, wrap(yaw(&t) - yaw(&s)), 0.0, 0.0]
+                [d.x, d.y, d.z, wrap(t.yaw_deg() - s.yaw_deg()), 0.0, 0.0]
             }
             (None, _) => [0.0; 6],
         };
