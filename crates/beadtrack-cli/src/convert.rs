@@ -67,7 +67,7 @@ pub fn run(a: ConvertArgs) -> Result<ExitCode> {
     let radiometry = a.radiometry.as_deref().map(load_radiometry).transpose()?;
     let mut rec = beadtrack_io::open_recording(&a.input, &beadtrack_io::OpenOptions { mat_var: a.var.clone() })?;
     let n = a.frames.map_or(rec.len(), |n| n.min(rec.len()));
-    let bar = indicatif::ProgressBar::new(n as u64);
+    let bar = crate::progress(Some(n as u64), "{bar:40} {pos}/{len} frames  {elapsed_precise}", false);
     let mut frames = Vec::with_capacity(n);
     for k in 0..n {
         let f = rec.read(k).with_context(|| format!("frame {k}"))?.frame;

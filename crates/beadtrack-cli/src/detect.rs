@@ -63,6 +63,10 @@ pub struct DetectArgs {
     /// diamond, image centre cyan pentagram; hull, rectangle, edges).
     #[arg(long, value_name = "DIR")]
     overlay: Option<PathBuf>,
+    /// The pixel size on the plate (mm), for a scale bar and widths in mm on
+    /// the overlays.
+    #[arg(long, value_name = "MM", value_parser = positive_mm)]
+    mm_per_px: Option<f64>,
     /// Write every intermediate image here as `<stem>.<stage>.png` for stages
     /// crop, stretch, median, binary, morph, edges (crop keeps the frame's
     /// depth; float crops are TIFF).
@@ -74,6 +78,32 @@ pub struct DetectArgs {
     /// Shorthand for `--format json`.
     #[arg(long, conflicts_with = "format")]
     json: bool,
+}
+
+fn positive_mm(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of mm")),
+    }
+}
+
+/// The caption of a `detect --overlay` picture.
+fn overlay_caption(stem: &str, det: &BeadDetection, mm_per_px: Option<f64>) -> Vec<String> {
+    let mut lines = vec![stem.chars().take(20).collect::<String>()];
+    if det.found {
+        lines.push(format!("bead at {:.1} deg", det.orientation_deg));
+        match mm_per_px {
+            Some(m) => lines.push(format!("width {:.2} mm", det.width_px * m)),
+            None => lines.push(format!("width {:.1} px", det.width_px)),
+        }
+    } else {
+        lines.push("no bead".into());
+        if let Some(r) = det.no_bead {
+            lines.push(r.to_string());
+        }
+    }
+    lines.push(format!("Otsu {} eta {:.2}", det.otsu_level, det.separability));
+    lines
 }
 
 /// The JSON record of one frame.
@@ -106,7 +136,8 @@ fn text_line(file: &Path, det: &BeadDetection) -> String {
             det.edge_pixels
         )
     } else {
-        format!("{}: no bead ({:?})", file.display(), det.no_bead)
+        let why = det.no_bead.map(|r| r.to_string()).unwrap_or_default();
+        format!("{}: no bead ({why})", file.display())
     }
 }
 
@@ -178,7 +209,7 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
     let stems = output_stems(&files);
     let opts = beadtrack_io::OpenOptions { mat_var: args.var.clone() };
     let error_line = |out: &mut dyn Write, file: &Path, frame: Option<usize>, e: &anyhow::Error| -> Result<()> {
-        eprintln!("beadtrack: error: {e:#}");
+        tracing::error!("{e:#}");
         match format {
             Format::Json => writeln!(
                 out,
@@ -189,7 +220,10 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
         }
         Ok(())
     };
+    let bar = crate::progress(Some(files.len() as u64), "{bar:40} {pos}/{len} files  {msg}", files.len() < 2);
     for (file, st) in files.iter().zip(&stems) {
+        bar.inc(1);
+        bar.set_message(st.clone());
         // A recording (several frames in one file), or one frame.
         let tiff = matches!(
             file.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref(),
@@ -250,11 +284,15 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
                             (frame.width() as f64 - 1.0) / 2.0 - det.roi.x as f64,
                             (frame.height() as f64 - 1.0) / 2.0 - det.roi.y as f64,
                         );
+                        let caption = overlay_caption(&stem, &det, args.mm_per_px);
+                        let ann =
+                            overlay::Annotations { mm_per_px: args.mm_per_px, caption: &caption, ..Default::default() };
                         let img = overlay::render(
                             &detector.stage_images().stretch,
                             &detector.stage_images().edges,
                             &det,
                             centre,
+                            &ann,
                         );
                         overlay::save(&img, &dir.join(format!("{stem}.overlay.png")))?;
                     }
@@ -276,7 +314,12 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
             }
         }
     }
+    bar.finish_and_clear();
     out.flush()?;
-    eprintln!("beadtrack: {frames} frames, bead found in {found}, {failed} failed (see the error lines)");
+    if failed > 0 {
+        tracing::warn!("{frames} frames, bead found in {found}, {failed} failed (see the error lines)");
+    } else {
+        tracing::info!("{frames} frames, bead found in {found}");
+    }
     Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }

@@ -1,20 +1,24 @@
 //! `beadtrack`: weld bead detection and tracking from infrared (or any grey) frames.
 
 mod bench;
+mod config_doc;
 mod convert;
 mod detect;
 mod measure;
 mod overlay;
 mod plate;
+mod plot;
+mod report;
 mod robot;
 mod sim;
 mod track;
 
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result};
 use beadtrack_vision::DetectConfig;
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand, ValueEnum};
 
 /// The commented default configuration, also the reference for `DetectConfig::default()`.
 pub const DEFAULT_CONFIG_TOML: &str = include_str!("../../../configs/default.toml");
@@ -34,8 +38,9 @@ simulator (plates, beads, lamp, IR camera, robot) gives ground truth, so
 every figure can be measured.";
 
 const AFTER_HELP: &str = "Examples:
-  beadtrack track                                   track the default simulated plate, with a report
-  beadtrack eval                                    the thesis's results table, on every scenario
+  beadtrack track --report                          track the default simulated plate; an HTML report
+  beadtrack eval --report                           the thesis's results table, on every scenario
+  beadtrack report target/runs/seq1a-seed0          the HTML report of a run (or an eval directory)
   beadtrack detect data/samples                     one JSON line per frame
   beadtrack detect --stages out/ --overlay out/ frame.png
   beadtrack --show-default-config > my.toml         every parameter, commented
@@ -47,14 +52,33 @@ const AFTER_HELP: &str = "Examples:
   beadtrack convert rec.ptw -o rec.mat              a recording for MATLAB or scipy
   beadtrack measure --annotations m.csv --calibration c.toml   offsets from marked frames (3.2)
   beadtrack track --plate-image plate.png --mm-per-px 0.1 --start 17,54 --heading -29
-                                                    the closed loop over a picture of a plate";
+                                                    the closed loop over a picture of a plate
+  beadtrack completions bash > ~/.local/share/bash-completion/completions/beadtrack
+
+Every subcommand has --help with examples. The user guide is docs/guide.md,
+every config key is in docs/config.md.
+
+Exit status: 0 success; 1 error (the message names the file, the field and
+what to do; `replay` also returns 1 when the replay differs from the run);
+2 usage error (an unknown flag or a bad value). Logs and progress bars go to
+stderr, results to stdout; progress bars only on a terminal.";
 
 #[derive(Debug, Parser)]
 #[command(name = "beadtrack", version, about = ABOUT, after_help = AFTER_HELP)]
 struct Cli {
-    /// Print the default detection config (commented TOML) and exit.
-    #[arg(long)]
-    show_default_config: bool,
+    /// Print a default config (commented TOML) and exit: `detect` (the
+    /// detection pipeline, for `detect --config`; the default) or `track`
+    /// (the job config of `track` and `eval`: detection, trackers, robot).
+    #[arg(long, value_name = "WHICH", num_args = 0..=1, default_missing_value = "detect", value_enum)]
+    show_default_config: Option<ConfigKind>,
+
+    /// Only errors: no progress bars, no informational messages.
+    #[arg(short, long, global = true, conflicts_with = "verbose")]
+    quiet: bool,
+
+    /// More log output on stderr: -v debug, -vv trace (per frame).
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    verbose: u8,
 
     #[command(subcommand)]
     command: Option<Command>,
@@ -79,6 +103,12 @@ enum Command {
     /// Time every stage on synthetic or given frames; optionally beside OpenCV.
     Bench(bench::BenchArgs),
     /// List the built-in simulated plates (scenarios), or print one as TOML.
+    #[command(after_help = "Examples:
+  beadtrack scenarios                               name, bead shape and what each plate tests
+  beadtrack scenarios --show seq2a > my-plate.toml  a starting point for your own plate
+  beadtrack track --scenario-file my-plate.toml
+
+Every key of a scenario file is described in docs/scenarios.md.")]
     Scenarios {
         /// Print this scenario's TOML (a starting point for your own plate).
         #[arg(long, value_name = "NAME")]
@@ -86,8 +116,77 @@ enum Command {
     },
     /// Render simulated IR frames of a scenario, with their ground truth.
     Render(sim::RenderArgs),
-    /// Play a robot controller (ABB EGM) on loopback, to run a robot link against.
+    /// Play a robot controller (ABB EGM, KUKA RSI or the RAPID module) on loopback, to run a robot link against.
     RobotEmulator(robot::EmulatorArgs),
+    /// Write the HTML report of a run directory or an eval directory.
+    Report(report::ReportArgs),
+    /// Print the reference of every config key, as markdown (docs/config.md).
+    #[command(after_help = "Examples:
+  beadtrack config-reference > config.md
+  beadtrack config-reference | grep max_step
+
+Generated from the config types: every key of the job config (track, eval)
+and of its [detect] section (detect --config), with type, default and the
+shipped configs/track.toml value.")]
+    ConfigReference,
+    /// Print a shell completion script.
+    #[command(after_help = "Examples:
+  beadtrack completions bash > ~/.local/share/bash-completion/completions/beadtrack
+  beadtrack completions zsh > ~/.zfunc/_beadtrack        (with fpath+=~/.zfunc in ~/.zshrc)
+  beadtrack completions fish > ~/.config/fish/completions/beadtrack.fish")]
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+}
+
+/// Which default config `--show-default-config` prints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ConfigKind {
+    /// The detection pipeline (configs/default.toml).
+    Detect,
+    /// The job config of `track` and `eval` (configs/track.toml).
+    Track,
+}
+
+static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// A progress bar on stderr: a bar for `len` items or a spinner; hidden when
+/// stderr is not a terminal (indicatif's own check), with `--quiet`, or when `hidden`.
+pub fn progress(len: Option<u64>, template: &str, hidden: bool) -> indicatif::ProgressBar {
+    let bar = match len {
+        Some(n) => indicatif::ProgressBar::new(n),
+        None => indicatif::ProgressBar::new_spinner(),
+    };
+    if let Ok(style) = indicatif::ProgressStyle::with_template(template) {
+        bar.set_style(style);
+    }
+    if hidden || QUIET.load(Ordering::Relaxed) {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    bar
+}
+
+/// Logs to stderr at the level of `-q`/`-v`; `RUST_LOG` overrides.
+fn init_logging(quiet: bool, verbose: u8) {
+    let level = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "info",
+        (false, 1) => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(level));
+    let builder = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(filter)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()));
+    if verbose == 0 {
+        builder.without_time().with_target(false).init();
+    } else {
+        builder.with_target(true).init();
+    }
 }
 
 /// Loads a detection config file, or the defaults.
@@ -103,8 +202,13 @@ pub fn load_config(path: Option<&std::path::Path>) -> Result<DetectConfig> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = if cli.show_default_config {
-        print!("{DEFAULT_CONFIG_TOML}");
+    QUIET.store(cli.quiet, Ordering::Relaxed);
+    init_logging(cli.quiet, cli.verbose);
+    let result = if let Some(kind) = cli.show_default_config {
+        match kind {
+            ConfigKind::Detect => print!("{DEFAULT_CONFIG_TOML}"),
+            ConfigKind::Track => print!("{}", track::TRACK_TOML),
+        }
         Ok(ExitCode::SUCCESS)
     } else {
         match cli.command {
@@ -119,6 +223,15 @@ fn main() -> ExitCode {
             Some(Command::Scenarios { show }) => sim::list(show),
             Some(Command::Render(a)) => sim::render(a),
             Some(Command::RobotEmulator(a)) => robot::emulate(a),
+            Some(Command::Report(a)) => report::run(a),
+            Some(Command::ConfigReference) => {
+                print!("{}", config_doc::markdown());
+                Ok(ExitCode::SUCCESS)
+            }
+            Some(Command::Completions { shell }) => {
+                clap_complete::generate(shell, &mut Cli::command(), "beadtrack", &mut std::io::stdout());
+                Ok(ExitCode::SUCCESS)
+            }
             None => {
                 eprintln!("beadtrack: no command given; try `beadtrack --help`");
                 Ok(ExitCode::from(2))
@@ -129,7 +242,7 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("beadtrack: error: {e:#}");
-            ExitCode::from(2)
+            ExitCode::from(1)
         }
     }
 }
@@ -151,7 +264,21 @@ mod tests {
 
     #[test]
     fn cli_definition_is_consistent() {
-        use clap::CommandFactory;
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn every_subcommand_has_an_example_in_its_help() {
+        let mut cmd = Cli::command();
+        cmd.build();
+        for sub in cmd.get_subcommands().filter(|s| s.get_name() != "help") {
+            let after = sub.get_after_help().map(|s| s.to_string()).unwrap_or_default();
+            assert!(
+                after.contains("Examples:") && after.contains("beadtrack "),
+                "{} --help has no example",
+                sub.get_name()
+            );
+            assert!(sub.get_about().is_some(), "{} has no description", sub.get_name());
+        }
     }
 }

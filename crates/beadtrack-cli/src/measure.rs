@@ -103,7 +103,7 @@ pub fn run(a: MeasureArgs) -> Result<ExitCode> {
     }
     std::fs::write(a.out.join("measure.csv"), csv)?;
     let title = format!("{}: offset per annotated frame", a.annotations.display());
-    crate::track::plot_series(&a.out.join("measure.svg"), &title, &[("annotated", &values)])?;
+    crate::plot::write_offsets(&a.out.join("measure.svg"), &title, &[("annotated", &values)])?;
     let summary = json!({
         "annotations": a.annotations.display().to_string(), "frames": offsets.len(), "width": w, "height": h,
         "mm_per_px": cal.mm_per_px, "mean_offset_mm": mean, "max_offset_mm": max,
@@ -114,7 +114,7 @@ pub fn run(a: MeasureArgs) -> Result<ExitCode> {
         println!("{summary}");
     } else {
         println!(
-            "{} annotated frames of {w}x{h} px at {} mm/px: offset mean {mean:.2} mm, max {max:.2} mm; {:.0} % < 1 mm, {:.0} % < 2 mm, {:.0} % < 5 mm",
+            "{} annotated frames of {w}x{h} px at {:.6} mm/px: offset mean {mean:.2} mm, max {max:.2} mm; {:.0} % < 1 mm, {:.0} % < 2 mm, {:.0} % < 5 mm",
             offsets.len(),
             cal.mm_per_px,
             100.0 * frac(1.0),

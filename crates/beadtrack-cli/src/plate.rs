@@ -158,7 +158,13 @@ fn read_truth(path: &Path, mm_per_px: f64) -> Result<Vec<[f64; 2]>> {
 }
 
 /// Runs the closed loop on a plate image and writes the run directory.
-pub fn run(p: &PlateArgs, kind: TrackerArg, cfg: &JobConfig, out: Option<PathBuf>, json_out: bool) -> Result<ExitCode> {
+pub fn run(
+    p: &PlateArgs,
+    kind: TrackerArg,
+    cfg: &JobConfig,
+    out: Option<PathBuf>,
+    json_out: bool,
+) -> Result<(ExitCode, PathBuf)> {
     for (name, v) in [("--mm-per-px", p.mm_per_px), ("--camera-mm-per-px", p.camera_mm_per_px)] {
         if !(v.is_finite() && v > 0.0) {
             bail!("{name} must be a positive number of mm per pixel, got {v}");
@@ -281,7 +287,7 @@ pub fn run(p: &PlateArgs, kind: TrackerArg, cfg: &JobConfig, out: Option<PathBuf
         println!("stopped: {}", outcome.stop);
         println!("run directory: {}", dir.display());
     }
-    Ok(ExitCode::SUCCESS)
+    Ok((ExitCode::SUCCESS, dir))
 }
 
 /// The plate (grey, at most 1000 px wide), the true axis (green), the

@@ -27,7 +27,7 @@ pub const TRACK_TOML: &str = include_str!("../../../configs/track.toml");
 pub const DEFAULT_SCENARIO: &str = "seq1a";
 
 /// The job config: detection, tracker and calibration.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct JobConfig {
     /// The vision pipeline.
@@ -57,7 +57,14 @@ impl JobConfig {
             ),
             None => (TRACK_TOML.to_string(), "configs/track.toml".to_string()),
         };
-        let cfg: JobConfig = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
+        // Parsed alone first, so that errors carry the user's line numbers;
+        // then laid over the shipped job config, so that a key left out takes
+        // configs/track.toml's value (its lamp crop, say), not a bare default.
+        let _: JobConfig = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
+        let mut merged: toml::Table = toml::from_str(TRACK_TOML).context("configs/track.toml")?;
+        merge_tables(&mut merged, toml::from_str(&text).with_context(|| format!("in config {origin}"))?);
+        let cfg: JobConfig =
+            merged.try_into().with_context(|| format!("in config {origin} (over configs/track.toml)"))?;
         cfg.robot.validate().map_err(|e| anyhow::anyhow!("in config {origin}: {e}"))?;
         cfg.detect.validate().with_context(|| format!("in config {origin}"))?;
         cfg.tracker.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
@@ -66,6 +73,23 @@ impl JobConfig {
             c.validate().with_context(|| format!("in config {origin}: [calibration]"))?;
         }
         Ok(cfg)
+    }
+}
+
+/// Lays `over` onto `base`, table by table; other values, and tagged enum
+/// tables (with a `rule` or `kind` key), replace what they meet.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o))
+                if !o.contains_key("rule") && !o.contains_key("kind") =>
+            {
+                merge_tables(b, o)
+            }
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
     }
 }
 
@@ -156,6 +180,8 @@ pub struct Summary {
     pub travelled_mm: f64,
     /// Offset per image (mm), the first included.
     pub offsets_mm: Vec<f64>,
+    /// The camera centre of each image, workobject mm.
+    pub centres_mm: Vec<[f64; 2]>,
     /// The run directory, when one was written.
     pub run_dir: Option<String>,
 }
@@ -195,6 +221,7 @@ fn summarise(
         end_error_mm,
         travelled_mm: steps.last().map(|(s, _)| s.decision.travelled_mm).unwrap_or(0.0),
         offsets_mm: offsets,
+        centres_mm: steps.iter().map(|(s, _)| [s.pose.x_mm, s.pose.y_mm]).collect(),
         run_dir: None,
     }
 }
@@ -246,13 +273,15 @@ pub(crate) fn run_job(
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:
   beadtrack track                                    the default plate (seq1a), seed 0
+  beadtrack track --report                           ... and its HTML report (report.html)
   beadtrack track --scenario seq2a --seed 3 --json
   beadtrack track --scenario-file my-plate.toml --config my-track.toml --out runs/plate7
   beadtrack track --plate-image plate.png --mm-per-px 0.1 --start 24,50 --heading 0 --truth axis.csv
 
 A run directory holds frames/frame_NNNNN.png (16-bit), log.jsonl (one line per
 frame: pose, detection, decision, command, ground truth), config.toml,
-scenario.toml and summary.json. Ctrl-C stops cleanly after the current frame.
+scenario.toml, run.json and summary.json; with --report, report.html. Ctrl-C
+stops cleanly after the current frame.
 `beadtrack replay DIR` recomputes a run from its frames.")]
 pub struct TrackArgs {
     /// A built-in scenario (see `beadtrack scenarios`); default seq1a.
@@ -320,6 +349,9 @@ pub struct TrackArgs {
     /// instead of placing the workobject by `[robot.cell]`.
     #[arg(long)]
     anchor_start: bool,
+    /// Write the run's HTML report (report.html in the run directory) at the end.
+    #[arg(long)]
+    report: bool,
 }
 
 pub(crate) fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
@@ -361,7 +393,11 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             seed: a.seed,
             overlay: a.overlay.clone(),
         };
-        return crate::plate::run(&plate, a.tracker, &cfg, a.out.clone(), a.json);
+        let (code, dir) = crate::plate::run(&plate, a.tracker, &cfg, a.out.clone(), a.json)?;
+        if a.report {
+            write_report(&dir, a.json)?;
+        }
+        return Ok(code);
     }
     let name = a.scenario.clone().unwrap_or_else(|| DEFAULT_SCENARIO.into());
     let sc = if a.scenario_file.is_some() {
@@ -401,14 +437,8 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         // A second Ctrl-C while stopping is ignored; the run ends after the current frame.
         let _ = ctrlc::set_handler(move || c.store(true, Ordering::Relaxed));
     }
-    let bar = indicatif::ProgressBar::new_spinner();
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} {pos} frames  {msg}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner()),
-    );
-    if a.json {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+    let bar = crate::progress(None, "{spinner} {pos} frames  {msg}", a.json);
+    tracing::info!("tracking {scenario} (seed {}) with the {:?} tracker into {}", a.seed, a.tracker, dir.display());
     let mut log = std::io::BufWriter::new(std::fs::File::create(dir.join("log.jsonl"))?);
     let frames_dir = dir.join("frames");
     let (steps, outcome) = run_job(&mut job, &cancel, |step, frame, truth| {
@@ -425,6 +455,18 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         writeln!(log, "{line}").and_then(|_| log.flush()).map_err(|e| e.to_string())?;
         bar.set_position(step.index + 1);
         bar.set_message(format!("offset {:.2} mm  {}", truth.offset_mm, step.decision.action));
+        tracing::debug!(
+            frame = step.index,
+            x_mm = step.pose.x_mm,
+            y_mm = step.pose.y_mm,
+            offset_mm = truth.offset_mm,
+            action = %step.decision.action,
+            rejected = step.decision.rejected.len(),
+            "frame"
+        );
+        for r in &step.decision.rejected {
+            tracing::trace!(frame = step.index, "rejected: {r}");
+        }
         Ok(())
     });
     bar.finish_and_clear();
@@ -435,8 +477,8 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             dir.join("link.json"),
             serde_json::to_string_pretty(&json!({ "stats": stats, "events": events }))?,
         )?;
-        eprintln!(
-            "beadtrack: link: {} packets, {} replies, {} malformed, {} stale, {} skipped; reply latency p50 {} us, p99 {} us, max {} us",
+        tracing::info!(
+            "link: {} packets, {} replies, {} malformed, {} stale, {} skipped; reply latency p50 {} us, p99 {} us, max {} us",
             stats.packets,
             stats.replies,
             stats.malformed,
@@ -450,6 +492,9 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let mut summary = summarise(&scenario, a.seed, job.tracker_kind, &job.sim, &steps, &outcome);
     summary.run_dir = Some(dir.display().to_string());
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    if outcome.frames == 0 {
+        bail!("the run took no frame: {}; {} holds its config and an empty log", outcome.stop, dir.display());
+    }
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
@@ -470,7 +515,21 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         );
         println!("run directory: {}", dir.display());
     }
+    if a.report {
+        write_report(&dir, a.json)?;
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the HTML report of a run or eval directory and says where.
+fn write_report(dir: &Path, json: bool) -> Result<()> {
+    let path = crate::report::write(dir, None, 8)?;
+    if json {
+        tracing::info!("report: {}", path.display());
+    } else {
+        println!("report: {}", path.display());
+    }
+    Ok(())
 }
 
 #[derive(Debug, Args)]
@@ -542,24 +601,86 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
     }
 }
 
-/// The thesis's mean offsets (section 5.2), where it has a matching plate.
-fn thesis_mean_mm(scenario: &str) -> Option<f64> {
+/// The thesis's figures for a plate (chapter 5), where it has a matching one.
+/// Fractions and maxima are often given per sequence (1, 2), not per run:
+/// `per_sequence` says so.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ThesisFigures {
+    /// Mean offset (mm).
+    pub mean_offset_mm: Option<f64>,
+    /// Largest offset (mm).
+    pub max_offset_mm: Option<f64>,
+    /// Share of offsets below 1 mm.
+    pub frac_below_1mm: Option<f64>,
+    /// Below 2 mm.
+    pub frac_below_2mm: Option<f64>,
+    /// Below 5 mm.
+    pub frac_below_5mm: Option<f64>,
+    /// Images to the end of the bead.
+    pub images: Option<f64>,
+    /// The fractions and maximum are the whole sequence's.
+    pub per_sequence: bool,
+}
+
+/// The thesis's figures (sections 5.1 to 5.3) for a built-in scenario.
+pub fn thesis_figures(scenario: &str) -> Option<ThesisFigures> {
+    let f = ThesisFigures::default();
     Some(match scenario {
-        "seq1a" => 0.46,
-        "seq1b" => 0.53,
-        "seq1c" => 0.36,
-        "seq2a" => 3.43,
-        "seq2b" => 3.26,
-        "seq2c" => 2.71,
-        "seq3" => 1.73,
-        "seq4" => 2.99,
+        "seq1a" => ThesisFigures {
+            mean_offset_mm: Some(0.46),
+            frac_below_1mm: Some(0.95),
+            images: Some(20.0),
+            per_sequence: true,
+            ..f
+        },
+        "seq1b" => ThesisFigures {
+            mean_offset_mm: Some(0.53),
+            frac_below_1mm: Some(0.95),
+            images: Some(10.0),
+            per_sequence: true,
+            ..f
+        },
+        "seq1c" => ThesisFigures { mean_offset_mm: Some(0.36), frac_below_1mm: Some(0.95), per_sequence: true, ..f },
+        "seq2a" => ThesisFigures {
+            mean_offset_mm: Some(3.43),
+            max_offset_mm: Some(7.0),
+            frac_below_5mm: Some(0.80),
+            per_sequence: true,
+            ..f
+        },
+        "seq2b" => ThesisFigures {
+            mean_offset_mm: Some(3.26),
+            max_offset_mm: Some(7.0),
+            frac_below_5mm: Some(0.80),
+            per_sequence: true,
+            ..f
+        },
+        "seq2c" => ThesisFigures {
+            mean_offset_mm: Some(2.71),
+            max_offset_mm: Some(7.0),
+            frac_below_5mm: Some(0.80),
+            per_sequence: true,
+            ..f
+        },
+        "seq3" => {
+            ThesisFigures { mean_offset_mm: Some(1.73), frac_below_1mm: Some(0.67), frac_below_5mm: Some(0.92), ..f }
+        }
+        "seq4" => {
+            ThesisFigures { mean_offset_mm: Some(2.99), max_offset_mm: Some(12.0), frac_below_2mm: Some(0.77), ..f }
+        }
         _ => return None,
     })
+}
+
+/// The thesis's mean offset (section 5.2), where it has a matching plate.
+fn thesis_mean_mm(scenario: &str) -> Option<f64> {
+    thesis_figures(scenario).and_then(|f| f.mean_offset_mm)
 }
 
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:
   beadtrack eval                              every built-in scenario, 5 seeds
+  beadtrack eval --report                     ... and the HTML report, target/eval/report.html
   beadtrack eval --seeds 10 --scenarios seq1a,seq2a --out target/eval
 
 Prints one row per scenario with the thesis's mean offset beside ours, and
@@ -585,6 +706,9 @@ pub struct EvalArgs {
     /// Trackers to compare.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "thesis,beadtrack")]
     trackers: Vec<TrackerArg>,
+    /// Write the HTML report (report.html in --out) at the end.
+    #[arg(long)]
+    report: bool,
 }
 
 /// Runs `beadtrack eval`.
@@ -611,10 +735,14 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
             })
         })
         .collect();
-    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
-    if a.json {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
+    let bar = crate::progress(Some(jobs.len() as u64), "{bar:40} {pos}/{len} runs  {elapsed_precise}", a.json);
+    tracing::info!(
+        "{} runs: {} scenarios x {} seeds x {} trackers",
+        jobs.len(),
+        scenarios.len(),
+        a.seeds,
+        trackers.len()
+    );
     let cancel = AtomicBool::new(false);
     let results: Vec<Result<Summary>> = jobs
         .par_iter()
@@ -622,6 +750,7 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
             let mut job = build_job(scenarios[i].clone(), &cfg, seed, kind)?;
             let (steps, outcome) = run_job(&mut job, &cancel, |_, _, _| Ok(()));
             bar.inc(1);
+            tracing::debug!(scenario = %scenarios[i].name, seed, tracker = ?kind, frames = outcome.frames, stop = outcome.stop.name(), "run done");
             Ok(summarise(&scenarios[i].name, seed, kind, &job.sim, &steps, &outcome))
         })
         .collect();
@@ -658,6 +787,7 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
     }
     let report = json!({ "trackers": trackers, "seeds": a.seeds, "rows": rows, "runs": runs });
     std::fs::write(a.out.join("eval.json"), serde_json::to_string_pretty(&report)?)?;
+    std::fs::write(a.out.join("config.toml"), toml::to_string(&cfg).unwrap_or_default())?;
     let mut csv = String::from(
         "scenario,tracker,runs,images,mean_offset_mm,max_offset_mm,frac_below_1mm,frac_below_2mm,frac_below_5mm,end_error_mm,thesis_mean_offset_mm,stops\n",
     );
@@ -682,6 +812,9 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
     std::fs::write(a.out.join("eval.csv"), csv)?;
     if a.json {
         println!("{}", json!({ "trackers": trackers, "seeds": a.seeds, "rows": rows }));
+        if a.report {
+            write_report(&a.out, true)?;
+        }
         return Ok(ExitCode::SUCCESS);
     }
     println!("{} seeds per scenario; offsets in mm, first image excluded\n", a.seeds);
@@ -706,7 +839,10 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
             r["stops"].as_str().unwrap_or("")
         );
     }
-    println!("\nwrote {}/eval.json, eval.csv and one <scenario>.svg plot per scenario", a.out.display());
+    println!("\nwrote {}/eval.json, eval.csv, config.toml and one <scenario>.svg plot per scenario", a.out.display());
+    if a.report {
+        write_report(&a.out, false)?;
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -714,43 +850,7 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
 fn plot_offsets(path: &Path, name: &str, runs: &[&Summary]) -> Result<()> {
     let labels: Vec<String> = runs.iter().map(|r| format!("{:?} seed {}", r.tracker, r.seed).to_lowercase()).collect();
     let series: Vec<(&str, &[f64])> = labels.iter().zip(runs).map(|(l, r)| (l.as_str(), &r.offsets_mm[..])).collect();
-    plot_series(path, &format!("{name}: offset per image"), &series)
-}
-
-/// An SVG line plot of offsets (mm) per image, one line per series.
-pub(crate) fn plot_series(path: &Path, title: &str, series: &[(&str, &[f64])]) -> Result<()> {
-    use plotters::prelude::*;
-    let max_n = series.iter().map(|s| s.1.len()).max().unwrap_or(1).max(2);
-    let max_y = series.iter().flat_map(|s| s.1.iter().copied()).filter(|v| v.is_finite()).fold(1.0, f64::max);
-    let root = SVGBackend::new(path, (720, 360)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(35)
-        .y_label_area_size(50)
-        .build_cartesian_2d(0usize..max_n, 0.0..max_y * 1.05)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    chart.configure_mesh().x_desc("image").y_desc("offset (mm)").draw().map_err(|e| anyhow::anyhow!("{e}"))?;
-    for (k, (label, values)) in series.iter().enumerate() {
-        let color = Palette99::pick(k).to_rgba();
-        chart
-            .draw_series(LineSeries::new(
-                values.iter().enumerate().filter(|(_, v)| v.is_finite()).map(|(i, &v)| (i, v)),
-                color.stroke_width(2),
-            ))
-            .map_err(|e| anyhow::anyhow!("{e}"))?
-            .label(label.to_string())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 15, y)], color));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(())
+    crate::plot::write_offsets(path, &format!("{name}: offset per image"), &series)
 }
 
 #[derive(Debug, Args)]
@@ -820,6 +920,10 @@ pub fn calibrate(a: CalibrateArgs) -> Result<ExitCode> {
         cal.camera_offset_mm = [v[0], v[1]];
     }
     cal.validate()?;
+    // A fit leaves 1e-16 where a zero is meant: round to 1e-12.
+    for v in cal.axes.iter_mut().flatten().chain(cal.camera_offset_mm.iter_mut()) {
+        *v = (*v * 1e12).round() / 1e12 + 0.0;
+    }
     let text = format!("[calibration]\n{}", cal.to_toml());
     match &a.output {
         Some(p) => {

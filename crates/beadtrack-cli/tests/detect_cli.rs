@@ -178,7 +178,7 @@ fn bad_config_files_are_rejected_with_the_field_named() {
     let cfg = tmp.path().join("c.toml");
     std::fs::write(&cfg, "[median]\nsize = 3\nsise = 5\n").unwrap();
     let out = beadtrack(&["detect", "--config", cfg.to_str().unwrap(), "data/samples"]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("sise"));
 }
 
@@ -254,7 +254,7 @@ fn convert_writes_what_detect_reads_back() {
     // Float frames to PNG need a scale.
     let png = tmp.path().join("png");
     let out = beadtrack(&["convert", "data/ir/rec.sfmov", "-o", png.to_str().unwrap(), "--frames", "2"]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("scale"));
     let out =
         beadtrack(&["convert", "data/ir/rec.sfmov", "-o", png.to_str().unwrap(), "--frames", "2", "--scale", "1000"]);
@@ -297,6 +297,6 @@ fn convert_turns_counts_into_degrees_with_a_radiometric_calibration() {
         "-o",
         out_mat.to_str().unwrap(),
     ]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("emissivity"));
 }

@@ -162,3 +162,31 @@ fn bad_robot_arguments_are_clear_errors() {
         assert!(e.contains(want), "{arg}: {e}");
     }
 }
+
+#[test]
+fn a_controller_that_never_connects_is_an_error_not_an_empty_success() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("t.toml");
+    std::fs::write(&cfg, "[robot]\nconnect_timeout_s = 0.3\n").unwrap();
+    let dir = tmp.path().join("run");
+    let o = bin()
+        .args([
+            "track",
+            "--robot",
+            "egm://127.0.0.1:0",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("took no frame") && e.contains("no packet from the controller"), "{e}");
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("NaN"));
+    // The run directory is still consistent: its config, an empty log and the link's record.
+    for f in ["config.toml", "log.jsonl", "summary.json", "link.json"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+}

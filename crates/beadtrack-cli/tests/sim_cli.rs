@@ -104,12 +104,12 @@ fn bad_scenario_files_name_the_field_and_the_line() {
         let f = tmp.path().join(format!("bad{i}.toml"));
         std::fs::write(&f, text).unwrap();
         let out = beadtrack(&["render", "--scenario-file", f.to_str().unwrap(), "-o", png.to_str().unwrap()]);
-        assert_eq!(out.status.code(), Some(2), "case {i}");
+        assert_eq!(out.status.code(), Some(1), "case {i}");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(field) && err.contains(line) && err.contains(&format!("bad{i}.toml")), "case {i}: {err}");
     }
     let out = beadtrack(&["render", "--scenario", "nope", "-o", png.to_str().unwrap()]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("seq1a"), "unknown names list the library");
     let out = beadtrack(&["render", "--scenario", "seq1a", "--pose", "1,x", "-o", png.to_str().unwrap()]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
 }

@@ -109,7 +109,7 @@ fn bad_calibration_is_an_error_at_start_up() {
         std::fs::write(&cfg, bad).unwrap();
         let dir = tmp.path().join("never");
         let out = beadtrack(&["track", "--config", cfg.to_str().unwrap(), "--out", dir.to_str().unwrap()]);
-        assert_eq!(out.status.code(), Some(2));
+        assert_eq!(out.status.code(), Some(1));
         assert!(
             String::from_utf8_lossy(&out.stderr).contains("calibration"),
             "{}",
@@ -198,7 +198,7 @@ fn calibrate_writes_a_usable_calibration() {
     let dir = tmp.path().join("run");
     ok_json(&beadtrack(&["track", "--config", f.to_str().unwrap(), "--json", "--out", dir.to_str().unwrap()]));
     let out = beadtrack(&["calibrate", "--lines", "0:1"]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
 }
 
 #[test]
@@ -226,7 +226,7 @@ fn measure_reproduces_a_hand_computed_distance() {
     // A frame the recording does not have, and a bad line, are errors.
     std::fs::write(&marks, "frame,x1_px,y1_px,x2_px,y2_px\n35,0,60.5,159,60.5\n").unwrap();
     let out = beadtrack(&[&args[..], &["--frames", "data/ir/rec.sfmov"]].concat());
-    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
     std::fs::write(&marks, "frame,x1_px,y1_px,x2_px,y2_px\n0,1,1,1,1\n").unwrap();
     let out = beadtrack(&args);
     assert!(String::from_utf8_lossy(&out.stderr).contains("line 2"), "{}", String::from_utf8_lossy(&out.stderr));
@@ -278,7 +278,7 @@ fn a_plate_image_is_tracked_in_closed_loop_and_bad_plates_are_refused() {
     let small = tmp.path().join("small.png");
     beadtrack_io::write_png_u16(&small, &beadtrack_core::Frame::filled(100, 100, 1000u16)).unwrap();
     let out = beadtrack(&["track", "--plate-image", small.to_str().unwrap(), "--mm-per-px", "0.1", "--start", "5,5"]);
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("smaller than the camera window"));
     let out = beadtrack(&["track", "--plate-image", img.to_str().unwrap(), "--mm-per-px", "0.1", "--start", "500,5"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("off the plate"), "{}", String::from_utf8_lossy(&out.stderr));
@@ -295,4 +295,27 @@ fn a_plate_image_is_tracked_in_closed_loop_and_bad_plates_are_refused() {
         truth.to_str().unwrap(),
     ]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("x_px,y_px"), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn a_partial_job_config_keeps_the_shipped_values_it_leaves_out() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("t.toml");
+    std::fs::write(&cfg, "[beadtrack]\nwindow_mm = 2.5\n\n[detect.crop]\nx1 = 0.95\n").unwrap();
+    let dir = tmp.path().join("run");
+    ok_json(&beadtrack(&["track", "--config", cfg.to_str().unwrap(), "--json", "--out", dir.to_str().unwrap()]));
+    let used: toml::Value = toml::from_str(&std::fs::read_to_string(dir.join("config.toml")).unwrap()).unwrap();
+    let crop = &used["detect"]["crop"];
+    // x1 from the file, x0 and y0 from configs/track.toml (not the full-frame default 0.0).
+    assert_eq!(crop["x1"].as_float(), Some(0.95));
+    assert_eq!(crop["x0"].as_float(), Some(0.20));
+    assert_eq!(crop["y0"].as_float(), Some(0.03));
+    assert_eq!(used["beadtrack"]["window_mm"].as_float(), Some(2.5));
+    assert_eq!(used["beadtrack"]["slice_px"].as_float(), Some(4.0));
+    // A misspelt key still fails, with the user's own line number.
+    std::fs::write(&cfg, "[beadtrack]\nwindow_mm = 2.5\nwindow_mn = 3.0\n").unwrap();
+    let out = beadtrack(&["track", "--config", cfg.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("window_mn") && err.contains("line 3"), "{err}");
 }

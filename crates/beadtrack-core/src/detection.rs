@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::{OrientedRect, Point2, Roi};
 
 /// Which of the thesis's two pipelines produced a detection.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum DetectionMode {
     /// Section 4.1: binarise, morphology, Canny, Hough lines, axis-aligned rectangle.
@@ -49,6 +49,22 @@ pub enum NoBeadReason {
     NoLines,
     /// The fitted rectangle is degenerate (all edge points on one line).
     DegenerateShape,
+}
+
+impl std::fmt::Display for NoBeadReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NoBeadReason::ConstantFrame => write!(f, "constant frame (every pixel the same)"),
+            NoBeadReason::LowSeparability { separability, min_separability } => {
+                write!(f, "low contrast (Otsu separability {separability:.3} < {min_separability:.3})")
+            }
+            NoBeadReason::TooFewEdges { edge_pixels, min_edge_pixels } => {
+                write!(f, "too few edges ({edge_pixels} edge pixels < {min_edge_pixels})")
+            }
+            NoBeadReason::NoLines => write!(f, "no Hough line"),
+            NoBeadReason::DegenerateShape => write!(f, "degenerate shape (edge points on one line)"),
+        }
+    }
 }
 
 /// Everything the vision pipeline reports for one frame.

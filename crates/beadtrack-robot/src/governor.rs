@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use crate::link::{Command, LinkEvent};
 
 /// Safety limits; every one is enforced on every cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct Safety {
     /// Longest move the tracker may ask for in one frame, mm; longer ones are shortened.
@@ -69,7 +69,7 @@ impl Safety {
 }
 
 /// The control law, per axis: velocity = kp e + ki ∫e + kd de/dt (+ feed-forward).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct Control {
     /// Proportional gain, 1/s: the correction closes 1/kp seconds' worth of error per second.

@@ -253,7 +253,7 @@ impl EventTap {
 }
 
 /// Mode of a streaming link.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
     /// The controller follows a target pose (ABB `MSGTYPE_CORRECTION`, KUKA RSI).
@@ -264,7 +264,7 @@ pub enum Mode {
 }
 
 /// Settings of the streaming links (`[robot]` in a job config).
-#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct LinkConfig {
     /// The cell's frames.

@@ -20,7 +20,7 @@ use crate::governor::Output;
 use crate::link::{Packet, Protocol};
 
 /// How `RKorr` is applied by the controller's RSI object (`POSCORR`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum RsiCorrection {
     /// Each RKorr is added to the pose every cycle (an increment).
@@ -30,7 +30,7 @@ pub enum RsiCorrection {
 }
 
 /// The names in the controller's `RSI_EthernetConfig.xml`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RsiConfig {
     /// `SENTYPE`: the `Type` of the `<Sen>` reply.

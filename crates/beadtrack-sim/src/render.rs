@@ -353,6 +353,25 @@ impl Simulator {
         }
     }
 
+    /// Where a plate point (mm) appears in the frame taken at `pose` (pixels,
+    /// full frame; outside the frame when not in view).
+    pub fn plate_to_image(&self, pose: Pose, p_mm: [f64; 2]) -> [f64; 2] {
+        self.projection(pose).to_image(p_mm)
+    }
+
+    /// Each bead's axis as a polyline on the plate (mm), a vertex every `step_mm`.
+    pub fn bead_axes_mm(&self, step_mm: f64) -> Vec<Vec<[f64; 2]>> {
+        let step = if step_mm.is_finite() && step_mm > 0.0 { step_mm } else { 1.0 };
+        self.paths()
+            .iter()
+            .map(|p| {
+                let len = p.length_mm();
+                let n = ((len / step).ceil() as usize).clamp(1, 1_000_000);
+                (0..=n).map(|k| p.point_at(len * k as f64 / n as f64)).collect()
+            })
+            .collect()
+    }
+
     /// Renders the frame the camera sees at `pose`. The same scenario, pose,
     /// seed and frame index give the same frame, bit for bit.
     pub fn render(&mut self, pose: Pose, seed: u64, frame_index: u64) -> Frame<u16> {

@@ -46,7 +46,7 @@ use crate::filter::{Arc, BeadFilter, FilterConfig, fit_arc};
 use crate::thesis::{Decision, StopReason};
 
 /// Which bead to follow when a profile crosses several.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum BeadPolicy {
     /// The one nearest the prediction (the history).
@@ -62,7 +62,7 @@ pub enum BeadPolicy {
 
 /// Parameters of the beadtrack tracker. Nothing here depends on the plate:
 /// the bead's width and contrast are learned on the first frames.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BeadConfig {
     /// Spacing of the profiles along the bead (px).

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 /// offset `mm_per_px · R(θ) · A · (du, dv)`, where `A` (`axes`) holds the
 /// rotation and flips between image axes and the workobject at tool angle 0,
 /// and `R(θ)` the tool's current rotation about the optical axis.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Calibration {
     /// Size of one pixel on the plate (mm).

@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 use crate::calibration::Calibration;
 
 /// Parameters of the thesis tracker.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackerConfig {
     /// Stop when the commanded move is shorter than this (section 4.2.4).

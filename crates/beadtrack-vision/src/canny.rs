@@ -20,7 +20,7 @@ use beadtrack_core::Frame;
 use serde::{Deserialize, Serialize};
 
 /// Gradient magnitude norm.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum GradientNorm {
     /// `|gx| + |gy|` (OpenCV default).
@@ -31,7 +31,7 @@ pub enum GradientNorm {
 }
 
 /// Non-maximum suppression on plateaus.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum NmsTies {
     /// As OpenCV: `m > previous && m >= next`.

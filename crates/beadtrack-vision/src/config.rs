@@ -13,7 +13,7 @@ use crate::median::MedianBorder;
 use crate::morphology::{AnchorConvention, MorphOp};
 
 /// All parameters of bead detection.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct DetectConfig {
     /// `general` (section 4.2, default) or `straight` (section 4.1).
@@ -50,7 +50,7 @@ impl Default for DetectConfig {
 }
 
 /// How the crop bounds are given.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum CropUnit {
     /// Bounds are fractions of the frame size, 0..1 (truncated to whole pixels).
@@ -61,7 +61,7 @@ pub enum CropUnit {
 
 /// The region kept for processing: columns `x0..x1`, rows `y0..y1`.
 /// The thesis cut away the side where the lamp sits (section 4.1.1).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CropConfig {
     /// `fraction` (default) or `px`.
@@ -83,7 +83,7 @@ impl Default for CropConfig {
 }
 
 /// MATLAB `stretchlim` + `imadjust` to the 8-bit working image.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct StretchConfig {
     /// Saturate this fraction of pixels at the dark end (stretchlim tol low).
@@ -114,7 +114,7 @@ impl Default for StretchConfig {
 }
 
 /// Median filter.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MedianConfig {
     /// Window side in pixels, odd; 1 disables the filter.
@@ -130,7 +130,7 @@ impl Default for MedianConfig {
 }
 
 /// Otsu's threshold and the no-bead rule on its separability.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct OtsuConfig {
     /// Below this separability η the frame holds no bead. The thesis's good
@@ -150,7 +150,7 @@ impl Default for OtsuConfig {
 }
 
 /// One morphology step.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MorphStep {
     /// `dilate`, `erode`, `open` or `close`.
@@ -162,7 +162,7 @@ pub struct MorphStep {
 }
 
 /// Binary morphology on the Otsu mask (section 4.1.4).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MorphologyConfig {
     /// Steps applied in order. The default is the thesis's alternative to
@@ -188,7 +188,7 @@ impl Default for MorphologyConfig {
 }
 
 /// Which image Canny runs on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum CannySource {
     /// `median` in general mode, `morph` in straight mode.
@@ -200,7 +200,7 @@ pub enum CannySource {
 }
 
 /// How the high hysteresis threshold is chosen.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(tag = "rule", rename_all = "lowercase", deny_unknown_fields)]
 pub enum CannyHigh {
     /// The thesis's choice (section 4.2.1): the Otsu level times `scale`.
@@ -228,7 +228,7 @@ pub enum CannyHigh {
 }
 
 /// The unit of the Otsu-based high threshold.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum OtsuScale {
     /// Fraction level/255 of the largest gradient magnitude in the frame.
@@ -239,7 +239,7 @@ pub enum OtsuScale {
 }
 
 /// Canny edge detector.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct CannyConfig {
     /// `auto`, `median` or `morph`.
@@ -270,7 +270,7 @@ impl Default for CannyConfig {
 }
 
 /// MATLAB `hough` / `houghpeaks` / `houghlines` (straight mode).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct HoughConfig {
     /// θ step in degrees; θ runs over [-90, 90).

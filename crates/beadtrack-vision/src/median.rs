@@ -11,7 +11,7 @@ use beadtrack_core::Frame;
 use serde::{Deserialize, Serialize};
 
 /// What lies beyond the frame edge.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum MedianBorder {
     /// Edge pixels repeat (OpenCV `medianBlur`). Keeps the border free of

@@ -17,7 +17,7 @@ use beadtrack_core::Frame;
 use serde::{Deserialize, Serialize};
 
 /// A morphology operation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum MorphOp {
     /// Grow the foreground.
@@ -31,7 +31,7 @@ pub enum MorphOp {
 }
 
 /// Anchor of even-sized elements.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum AnchorConvention {
     /// MATLAB `strel('rectangle')` semantics.

@@ -196,7 +196,7 @@ pub fn imadjust_curve(x: f64, low_in: f64, high_in: f64, low_out: f64, high_out:
 }
 
 /// How the stretched value becomes an 8-bit sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum StretchRounding {
     /// MATLAB's chain `im2uint8(imadjust(I, ...))`: 16-bit frames are adjusted
