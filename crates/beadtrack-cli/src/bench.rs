@@ -303,8 +303,8 @@ fn load_frames(args: &BenchArgs) -> Result<Vec<SizeSet>> {
                             None => sets.push(SizeSet { width: w, height: h, frames: vec![fr] }),
                         }
                     }
-                    other => eprintln!(
-                        "beadtrack bench: skipping {} ({} frame; the bench takes 16-bit)",
+                    other => tracing::warn!(
+                        "bench: skipping {} ({} frame; the bench takes 16-bit)",
                         f.display(),
                         other.kind()
                     ),
@@ -457,21 +457,21 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
                 ModeArg::Straight => DetectionMode::Straight,
             };
             if !args.json {
-                eprintln!("timing {mode} mode at {}x{} ({} frames)...", set.width, set.height, args.n);
+                tracing::info!("bench: timing {mode} mode at {}x{} ({} frames)...", set.width, set.height, args.n);
             }
             results.extend(time_set(&cfg, mode, set, args.n, args.warmup)?);
         }
     }
     if !args.json && !args.render.is_empty() {
-        eprintln!("timing the simulator's rendering ({} frames per scenario)...", args.n.min(200));
+        tracing::info!("bench: timing the simulator's rendering ({} frames per scenario)...", args.n.min(200));
     }
     let render = time_render(&args.render, args.n.min(200), args.warmup.min(10))?;
     if !args.json && !args.tracking.is_empty() {
-        eprintln!("timing tracking on simulated runs ({} frames per scenario)...", args.n);
+        tracing::info!("bench: timing tracking on simulated runs ({} frames per scenario)...", args.n);
     }
     let tracking = time_tracking(&args.tracking, args.n, args.warmup)?;
     if !args.json && args.link_cycles > 0 {
-        eprintln!("timing the robot links ({} cycles each, under a detection load)...", args.link_cycles);
+        tracing::info!("bench: timing the robot links ({} cycles each, under a detection load)...", args.link_cycles);
     }
     let links = if args.link_cycles > 0 {
         ["egm", "rsi"].iter().map(|p| time_link(p, args.link_cycles)).collect::<Result<Vec<_>>>()?
@@ -487,7 +487,7 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
         (mode, Some(script)) => {
             if has_cv2(&python) {
                 if !args.json {
-                    eprintln!("timing OpenCV ({}) on the same frames...", script.display());
+                    tracing::info!("bench: timing OpenCV ({}) on the same frames...", script.display());
                 }
                 Some(run_opencv(&args, &sets, &python, script)?)
             } else if mode == OpencvMode::Always {

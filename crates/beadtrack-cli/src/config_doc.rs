@@ -211,6 +211,104 @@ fn section(out: &mut String, root: &Value, s: &Value, path: &str, defaults: &Val
     }
 }
 
+/// The full job config, commented, with the values `track` and `eval` use
+/// without `--config` (configs/track.toml over the defaults): what
+/// `beadtrack --show-default-config track` prints.
+pub fn commented_job_toml() -> String {
+    let schema = schemars::schema_for!(JobConfig);
+    let root = schema.as_value();
+    let values: Value =
+        crate::track::JobConfig::load(None).ok().and_then(|c| serde_json::to_value(c).ok()).unwrap_or(Value::Null);
+    let mut out = String::from(
+        "# beadtrack job config (track, eval): every key, with the value used when no\n\
+         # --config is given (configs/track.toml over the built-in defaults).\n\
+         # A --config file is laid over configs/track.toml: keep only what you change.\n\
+         # Lengths in mm, angles in degrees, times in s, image sizes in px.\n\
+         # Every key is described in docs/config.md (`beadtrack config-reference`).\n\
+         #\n\
+         #   beadtrack --show-default-config track > job.toml\n\
+         #   beadtrack track --config job.toml --report\n",
+    );
+    toml_section(&mut out, root, root, "", &values, false);
+    out
+}
+
+/// `# `-prefixed lines of at most 78 characters.
+fn comment(out: &mut String, text: &str, commented: bool) {
+    let _ = commented;
+    let mut line = String::from("#");
+    for word in text.split_whitespace() {
+        if line.len() + 1 + word.len() > 78 && line.len() > 1 {
+            out.push_str(&line);
+            out.push('\n');
+            line = String::from("#");
+        }
+        line.push(' ');
+        line.push_str(word);
+    }
+    if line.len() > 1 {
+        out.push_str(&line);
+        out.push('\n');
+    }
+}
+
+fn toml_section(out: &mut String, root: &Value, s: &Value, path: &str, values: &Value, off: bool) {
+    let s = non_null(root, s).0;
+    let Some(props) = s.get("properties").and_then(Value::as_object) else { return };
+    let hash = if off { "# " } else { "" };
+    let mut tables = Vec::new();
+    for (k, v) in props {
+        let (inner, _) = non_null(root, v);
+        let array_of_tables = inner.get("type") == Some(&Value::from("array"))
+            && inner.get("items").is_some_and(|i| is_table(non_null(root, i).0));
+        if is_table(inner) || array_of_tables {
+            tables.push((k, v, array_of_tables));
+            continue;
+        }
+        let desc = v.get("description").or_else(|| inner.get("description")).and_then(Value::as_str).unwrap_or("");
+        let mut text = desc.to_string();
+        if let Some(vs) = variants(root, inner) {
+            let list: Vec<String> = vs.iter().map(|(v, _)| v.clone()).collect();
+            text.push_str(&format!(" One of: {}.", list.join(", ")));
+        }
+        out.push('\n');
+        comment(out, &text, off);
+        match values.get(k.as_str()) {
+            Some(v) if !v.is_null() && !off => {
+                let _ = writeln!(out, "{k} = {}", toml_value(v));
+            }
+            _ => {
+                let _ = writeln!(out, "# {k} =");
+            }
+        }
+    }
+    for (k, v, array) in tables {
+        let (inner, _) = non_null(root, v);
+        let full = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+        let desc = v.get("description").or_else(|| inner.get("description")).and_then(Value::as_str).unwrap_or("");
+        let val = values.get(k.as_str()).unwrap_or(&Value::Null);
+        if array {
+            let item = inner.get("items").unwrap_or(&Value::Null);
+            let entries = val.as_array().cloned().unwrap_or_default();
+            out.push('\n');
+            comment(out, &format!("[[{full}]]: {desc}"), off);
+            for e in &entries {
+                let _ = writeln!(out, "\n{hash}[[{full}]]");
+                toml_section(out, root, item, &full, e, off);
+            }
+        } else {
+            let unset = off || val.is_null();
+            out.push('\n');
+            comment(out, desc, unset);
+            if unset && !off {
+                comment(out, "Not set; uncomment and fill in to set it.", true);
+            }
+            let _ = writeln!(out, "{}[{full}]", if unset { "# " } else { "" });
+            toml_section(out, root, inner, &full, val, unset);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -227,6 +325,25 @@ mod tests {
             have == want,
             "docs/config.md is out of date with the config types: run `BEADTRACK_BLESS=1 cargo test -p beadtrack-cli config_doc`"
         );
+    }
+
+    #[test]
+    fn the_commented_job_config_is_the_config_track_uses() {
+        let text = commented_job_toml();
+        let parsed: JobConfig = toml::from_str(&text).unwrap();
+        assert_eq!(parsed, JobConfig::load(None).unwrap());
+        // Every key line has a comment above it.
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, l) in lines.iter().enumerate() {
+            if l.contains(" = ") && !l.starts_with('#') {
+                assert!(lines[i - 1].starts_with('#'), "no comment above {l:?}");
+            }
+        }
+        for section in
+            ["[detect.crop]", "[tracker]", "[beadtrack.filter]", "[robot.safety]", "[robot.cell]", "# [calibration]"]
+        {
+            assert!(text.contains(&format!("\n{section}\n")), "{section}");
+        }
     }
 
     #[test]

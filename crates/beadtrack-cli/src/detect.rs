@@ -88,13 +88,27 @@ fn positive_mm(s: &str) -> Result<f64, String> {
 }
 
 /// The caption of a `detect --overlay` picture.
-fn overlay_caption(stem: &str, det: &BeadDetection, mm_per_px: Option<f64>) -> Vec<String> {
+fn overlay_caption(
+    stem: &str,
+    det: &BeadDetection,
+    centre: beadtrack_core::Point2,
+    mm_per_px: Option<f64>,
+) -> Vec<String> {
     let mut lines = vec![stem.chars().take(20).collect::<String>()];
+    let in_units = |px: f64| match mm_per_px {
+        Some(m) => format!("{:.2} mm", px * m),
+        None => format!("{px:.1} px"),
+    };
     if det.found {
         lines.push(format!("bead at {:.1} deg", det.orientation_deg));
-        match mm_per_px {
-            Some(m) => lines.push(format!("width {:.2} mm", det.width_px * m)),
-            None => lines.push(format!("width {:.1} px", det.width_px)),
+        lines.push(format!("width {}", in_units(det.width_px)));
+        // The image centre's distance from the rectangle's long axis (1-2 and 3-4 are the short sides).
+        if let Some(r) = det.rect {
+            let (a, b) = (r.mid_12(), r.mid_34());
+            let len = b.sub(a).norm();
+            if len > 0.0 {
+                lines.push(format!("offset {}", in_units(b.sub(a).cross(centre.sub(a)).abs() / len)));
+            }
         }
     } else {
         lines.push("no bead".into());
@@ -284,7 +298,7 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
                             (frame.width() as f64 - 1.0) / 2.0 - det.roi.x as f64,
                             (frame.height() as f64 - 1.0) / 2.0 - det.roi.y as f64,
                         );
-                        let caption = overlay_caption(&stem, &det, args.mm_per_px);
+                        let caption = overlay_caption(&stem, &det, centre, args.mm_per_px);
                         let ann =
                             overlay::Annotations { mm_per_px: args.mm_per_px, caption: &caption, ..Default::default() };
                         let img = overlay::render(

@@ -146,7 +146,8 @@ shipped configs/track.toml value.")]
 enum ConfigKind {
     /// The detection pipeline (configs/default.toml).
     Detect,
-    /// The job config of `track` and `eval` (configs/track.toml).
+    /// The job config of `track` and `eval`: every section and key, commented,
+    /// with the values used without `--config`.
     Track,
 }
 
@@ -183,10 +184,41 @@ fn init_logging(quiet: bool, verbose: u8) {
         .with_env_filter(filter)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()));
     if verbose == 0 {
-        builder.without_time().with_target(false).init();
+        builder.event_format(Plain).init();
     } else {
         builder.with_target(true).init();
     }
+}
+
+/// Log lines as the rest of the CLI's messages: `beadtrack: ...`,
+/// `beadtrack: warning: ...`, `beadtrack: error: ...`.
+struct Plain;
+
+impl<S, N> tracing_subscriber::fmt::FormatEvent<S, N> for Plain
+where
+    S: tracing::Subscriber + for<'a> tracing_subscriber::registry::LookupSpan<'a>,
+    N: for<'a> tracing_subscriber::fmt::FormatFields<'a> + 'static,
+{
+    fn format_event(
+        &self,
+        ctx: &tracing_subscriber::fmt::FmtContext<'_, S, N>,
+        mut writer: tracing_subscriber::fmt::format::Writer<'_>,
+        event: &tracing::Event<'_>,
+    ) -> std::fmt::Result {
+        let prefix = match *event.metadata().level() {
+            tracing::Level::ERROR => "beadtrack: error: ",
+            tracing::Level::WARN => "beadtrack: warning: ",
+            _ => "beadtrack: ",
+        };
+        writer.write_str(prefix)?;
+        ctx.field_format().format_fields(writer.by_ref(), event)?;
+        writeln!(writer)
+    }
+}
+
+/// Output cut short by the reader (`beadtrack detect ... | head`): not an error.
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe))
 }
 
 /// Loads a detection config file, or the defaults.
@@ -207,7 +239,7 @@ fn main() -> ExitCode {
     let result = if let Some(kind) = cli.show_default_config {
         match kind {
             ConfigKind::Detect => print!("{DEFAULT_CONFIG_TOML}"),
-            ConfigKind::Track => print!("{}", track::TRACK_TOML),
+            ConfigKind::Track => print!("{}", config_doc::commented_job_toml()),
         }
         Ok(ExitCode::SUCCESS)
     } else {
@@ -240,6 +272,7 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(code) => code,
+        Err(e) if is_broken_pipe(&e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("beadtrack: error: {e:#}");
             ExitCode::from(1)

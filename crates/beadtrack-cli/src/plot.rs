@@ -17,8 +17,8 @@ pub fn offsets_svg(title: &str, series: &[(&str, &[f64])], guides_mm: &[f64]) ->
     {
         let max_n = series.iter().map(|s| s.1.len()).max().unwrap_or(1).max(2);
         let max_data = series.iter().flat_map(|s| s.1.iter().copied()).filter(|v| v.is_finite()).fold(1.0, f64::max);
-        // Show a guide when the data come near it, so that small offsets stay readable.
-        let max_y = guides_mm.iter().copied().filter(|g| *g <= max_data * 1.6).fold(max_data, f64::max) * 1.08;
+        // Every guide is shown, as in Appendix A: a run is judged against them.
+        let max_y = guides_mm.iter().copied().fold(max_data, f64::max) * 1.08;
         let root = SVGBackend::with_string(&mut svg, (720, 340)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let mut chart = ChartBuilder::on(&root)
@@ -208,11 +208,9 @@ mod tests {
     fn offset_plots_carry_series_and_guides() {
         let svg = offsets_svg("t", &[("a", &[0.5, 1.5, 3.5][..])], &[1.0, 2.0, 5.0]).unwrap();
         assert!(svg.starts_with("<svg"), "{}", &svg[..60]);
-        assert!(svg.contains("1 mm") && svg.contains("2 mm"));
-        // 3.5 mm data: the 5 mm guide is within 1.6x and shown too.
-        assert!(svg.contains("5 mm"));
+        // Every guide, even above small data.
         let svg = offsets_svg("t", &[("a", &[0.1, 0.2][..])], &[1.0, 2.0, 5.0]).unwrap();
-        assert!(svg.contains("1 mm") && !svg.contains("5 mm"));
+        assert!(svg.contains("1 mm") && svg.contains("2 mm") && svg.contains("5 mm"));
         assert!(svg.contains("<polyline"));
     }
 

@@ -482,8 +482,8 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
         if let Some(o) = l.truth["offset_mm"].as_f64() {
             let _ = write!(text, ", offset {o:.2} mm");
         }
-        if let Some(r) = d.rejected.first() {
-            let _ = write!(text, "; rejected: {r}");
+        if !d.rejected.is_empty() {
+            let _ = write!(text, "; rejected: {}", d.rejected.join("; "));
         }
         let _ = writeln!(
             page.s,

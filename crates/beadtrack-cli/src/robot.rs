@@ -360,10 +360,8 @@ pub fn emulate(a: EmulatorArgs) -> Result<ExitCode> {
     if a.protocol == EmulatedProtocol::Rapid {
         eprintln!("beadtrack: RAPID robot emulator connecting to {}", config.sensor);
     } else {
-        eprintln!(
-            "beadtrack: {:?} controller emulator sending to {} every {} ms",
-            a.protocol, config.sensor, a.cycle_ms
-        );
+        let name = if a.protocol == EmulatedProtocol::Egm { "ABB EGM" } else { "KUKA RSI" };
+        eprintln!("beadtrack: {name} controller emulator sending to {} every {} ms", config.sensor, a.cycle_ms);
     }
     let report = match a.protocol {
         EmulatedProtocol::Egm => {

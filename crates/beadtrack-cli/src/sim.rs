@@ -106,6 +106,7 @@ pub fn render(a: RenderArgs) -> Result<ExitCode> {
             std::fs::File::create(dir.join("index.jsonl"))
                 .with_context(|| format!("cannot write in {}", dir.display()))?,
         );
+        let bar = crate::progress(Some(n as u64), "{bar:40} {pos}/{len} frames  {elapsed_precise}", false);
         for k in 0..n {
             let s = (k as f64 * step).min(path.length_mm());
             let p = path.point_at(s);
@@ -123,13 +124,11 @@ pub fn render(a: RenderArgs) -> Result<ExitCode> {
                 json!({ "file": file.file_name().map(|f| f.to_string_lossy().into_owned()), "s_mm": s,
                         "bead_heading_deg": heading, "truth": truth })
             )?;
-            if k % 25 == 0 || k + 1 == n {
-                eprint!("\rbeadtrack render: {}/{} frames", k + 1, n);
-            }
+            bar.inc(1);
         }
-        eprintln!();
+        bar.finish_and_clear();
         index.flush()?;
-        eprintln!("beadtrack render: wrote {n} frames and index.jsonl to {}", dir.display());
+        tracing::info!("render: wrote {n} frames and index.jsonl to {}", dir.display());
         return Ok(ExitCode::SUCCESS);
     }
     let pose = match &a.pose {

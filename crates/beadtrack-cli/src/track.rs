@@ -310,10 +310,10 @@ pub struct TrackArgs {
     #[arg(long, value_name = "IMG", conflicts_with_all = ["scenario", "scenario_file"], requires_all = ["mm_per_px", "start"])]
     plate_image: Option<PathBuf>,
     /// The plate image's scale (mm per pixel).
-    #[arg(long, value_name = "S")]
+    #[arg(long, value_name = "S", requires = "plate_image")]
     mm_per_px: Option<f64>,
     /// Start of the camera centre: X,Y mm from the plate image's top-left corner, x right, y down.
-    #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
+    #[arg(long, value_name = "X,Y", allow_hyphen_values = true, requires = "plate_image")]
     start: Option<String>,
     /// Direction of travel at the start, degrees from +x (y down).
     #[arg(long, value_name = "DEG", default_value_t = 0.0, allow_hyphen_values = true)]
@@ -438,7 +438,12 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         let _ = ctrlc::set_handler(move || c.store(true, Ordering::Relaxed));
     }
     let bar = crate::progress(None, "{spinner} {pos} frames  {msg}", a.json);
-    tracing::info!("tracking {scenario} (seed {}) with the {:?} tracker into {}", a.seed, a.tracker, dir.display());
+    tracing::info!(
+        "tracking {scenario} (seed {}) with the {} tracker into {}",
+        a.seed,
+        format!("{:?}", a.tracker).to_lowercase(),
+        dir.display()
+    );
     let mut log = std::io::BufWriter::new(std::fs::File::create(dir.join("log.jsonl"))?);
     let frames_dir = dir.join("frames");
     let (steps, outcome) = run_job(&mut job, &cancel, |step, frame, truth| {
@@ -517,6 +522,13 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     }
     if a.report {
         write_report(&dir, a.json)?;
+    }
+    if matches!(outcome.stop, StopReason::RobotRefused { .. } | StopReason::FrameError { .. }) {
+        bail!(
+            "the run stopped early: {}; the run directory {} is complete up to its last frame",
+            outcome.stop,
+            dir.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -928,7 +940,7 @@ pub fn calibrate(a: CalibrateArgs) -> Result<ExitCode> {
     match &a.output {
         Some(p) => {
             std::fs::write(p, &text).with_context(|| format!("cannot write {}", p.display()))?;
-            eprintln!("wrote {} (mm_per_px = {:.6})", p.display(), cal.mm_per_px);
+            tracing::info!("wrote {} (mm_per_px = {:.6})", p.display(), cal.mm_per_px);
         }
         None => print!("{text}"),
     }

@@ -76,7 +76,7 @@ fn a_plate_edge_drags_the_thesis_tracker_off_but_not_beadtrack() {
     let cfg = tmp.path().join("t.toml");
     std::fs::write(&cfg, "[tracker]\nmax_images = 60\n").unwrap();
     let dir = tmp.path().join("run");
-    let s = ok_json(&beadtrack(&[
+    let out = beadtrack(&[
         "track",
         "--tracker",
         "thesis",
@@ -87,10 +87,14 @@ fn a_plate_edge_drags_the_thesis_tracker_off_but_not_beadtrack() {
         "--json",
         "--out",
         dir.to_str().unwrap(),
-    ]));
+    ]);
+    let s: Value = serde_json::from_slice(&out.stdout).unwrap();
     // The thesis's fate near a plate edge: it does not stop at the bead's end.
     assert!(s["end_error_mm"].as_f64().unwrap() > 10.0, "{s}");
     assert!(["max_images", "robot_refused"].contains(&s["stop_reason"].as_str().unwrap()), "{s}");
+    // A robot that refuses the move (out of its working area) is an error exit; the image budget is not.
+    let refused = s["stop_reason"] == "robot_refused";
+    assert_eq!(out.status.code(), Some(if refused { 1 } else { 0 }), "{}", String::from_utf8_lossy(&out.stderr));
     // The beadtrack tracker tells the edge (a step) from the bead (a ridge) and stops at the end.
     let dir = tmp.path().join("run-beadtrack");
     let s = ok_json(&beadtrack(&["track", "--scenario", "edge-end", "--json", "--out", dir.to_str().unwrap()]));
@@ -318,4 +322,27 @@ fn a_partial_job_config_keeps_the_shipped_values_it_leaves_out() {
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("window_mn") && err.contains("line 3"), "{err}");
+}
+
+#[test]
+fn max_images_is_the_number_of_images_for_both_trackers() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("t.toml");
+    std::fs::write(&cfg, "[tracker]\nmax_images = 7\n\n[beadtrack]\nmax_images = 7\n").unwrap();
+    for tracker in ["thesis", "beadtrack"] {
+        let dir = tmp.path().join(tracker);
+        let c = cfg.to_str().unwrap();
+        let s = ok_json(&beadtrack(&[
+            "track",
+            "--tracker",
+            tracker,
+            "--config",
+            c,
+            "--json",
+            "--out",
+            dir.to_str().unwrap(),
+        ]));
+        assert_eq!(s["images"], 7, "{tracker}: {s}");
+        assert_eq!(s["stop_reason"], "max_images", "{tracker}: {s}");
+    }
 }

@@ -72,8 +72,8 @@ pub struct BeadConfig {
     /// Half-width of the search region about the predicted axis (mm), beyond
     /// three standard deviations of the prediction.
     pub window_mm: f64,
-    /// The same for the midline, left and right policies, which must see
-    /// both beads (mm).
+    /// Half-width of the search region for the midline, left and right
+    /// policies, which must see both beads (mm).
     pub multi_window_mm: f64,
     /// Which bead to follow when there are several.
     pub policy: BeadPolicy,
@@ -89,9 +89,10 @@ pub struct BeadConfig {
     pub min_samples: usize,
     /// The curvature is fitted only over samples spanning this length (mm).
     pub curvature_span_mm: f64,
-    /// A fit this many standard deviations off the prediction is a jump.
+    /// A fit this many standard deviations off the prediction is a jump (if
+    /// also `jump_floor_mm` off).
     pub jump_sigma: f64,
-    /// ... and only if it is also this far off (mm).
+    /// A fit is a jump only if it is also this far off the prediction (mm).
     pub jump_floor_mm: f64,
     /// Jumps rejected in a row before the measurement is taken anyway.
     pub max_rejected_frames: usize,
@@ -729,7 +730,7 @@ impl BeadTracker {
         self.images += 1;
         let mut d = Decision::with_action("move");
         d.travelled_mm = self.travelled_mm;
-        if self.images > self.cfg.max_images {
+        if self.images >= self.cfg.max_images {
             return self.stop(d, StopReason::MaxImages);
         }
         let (w, h) = (width as f64, height as f64);
