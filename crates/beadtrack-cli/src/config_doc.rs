@@ -234,8 +234,7 @@ pub fn commented_job_toml() -> String {
 }
 
 /// `# `-prefixed lines of at most 78 characters.
-fn comment(out: &mut String, text: &str, commented: bool) {
-    let _ = commented;
+fn comment(out: &mut String, text: &str) {
     let mut line = String::from("#");
     for word in text.split_whitespace() {
         if line.len() + 1 + word.len() > 78 && line.len() > 1 {
@@ -272,7 +271,7 @@ fn toml_section(out: &mut String, root: &Value, s: &Value, path: &str, values: &
             text.push_str(&format!(" One of: {}.", list.join(", ")));
         }
         out.push('\n');
-        comment(out, &text, off);
+        comment(out, &text);
         match values.get(k.as_str()) {
             Some(v) if !v.is_null() && !off => {
                 let _ = writeln!(out, "{k} = {}", toml_value(v));
@@ -291,7 +290,7 @@ fn toml_section(out: &mut String, root: &Value, s: &Value, path: &str, values: &
             let item = inner.get("items").unwrap_or(&Value::Null);
             let entries = val.as_array().cloned().unwrap_or_default();
             out.push('\n');
-            comment(out, &format!("[[{full}]]: {desc}"), off);
+            comment(out, &format!("[[{full}]]: {desc}"));
             for e in &entries {
                 let _ = writeln!(out, "\n{hash}[[{full}]]");
                 toml_section(out, root, item, &full, e, off);
@@ -299,9 +298,9 @@ fn toml_section(out: &mut String, root: &Value, s: &Value, path: &str, values: &
         } else {
             let unset = off || val.is_null();
             out.push('\n');
-            comment(out, desc, unset);
+            comment(out, desc);
             if unset && !off {
-                comment(out, "Not set; uncomment and fill in to set it.", true);
+                comment(out, "Not set; uncomment and fill in to set it.");
             }
             let _ = writeln!(out, "{}[{full}]", if unset { "# " } else { "" });
             toml_section(out, root, inner, &full, val, unset);

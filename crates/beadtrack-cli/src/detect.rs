@@ -294,20 +294,11 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
                         rec["stages"] = Value::Object(map);
                     }
                     if let Some(dir) = &args.overlay {
-                        let centre = beadtrack_core::Point2::new(
-                            (frame.width() as f64 - 1.0) / 2.0 - det.roi.x as f64,
-                            (frame.height() as f64 - 1.0) / 2.0 - det.roi.y as f64,
-                        );
+                        let centre = overlay::crop_centre(frame.width(), frame.height(), &det);
                         let caption = overlay_caption(&stem, &det, centre, args.mm_per_px);
                         let ann =
                             overlay::Annotations { mm_per_px: args.mm_per_px, caption: &caption, ..Default::default() };
-                        let img = overlay::render(
-                            &detector.stage_images().stretch,
-                            &detector.stage_images().edges,
-                            &det,
-                            centre,
-                            &ann,
-                        );
+                        let img = overlay::of_detector(&detector, &frame, &det, &ann);
                         overlay::save(&img, &dir.join(format!("{stem}.overlay.png")))?;
                     }
                     match format {

@@ -395,6 +395,23 @@ pub fn render(
     cv.img
 }
 
+/// The image centre of a `width`×`height` frame in the crop coordinates of `det`.
+pub fn crop_centre(width: usize, height: usize, det: &BeadDetection) -> Point2 {
+    Point2::new((width as f64 - 1.0) / 2.0 - det.roi.x as f64, (height as f64 - 1.0) / 2.0 - det.roi.y as f64)
+}
+
+/// The overlay of the frame the detector last ran on, with its stage images
+/// (`Detector::detect_with_stages`).
+pub fn of_detector(
+    detector: &beadtrack_vision::Detector,
+    frame: &beadtrack_core::AnyFrame,
+    det: &BeadDetection,
+    ann: &Annotations,
+) -> RgbImage {
+    let images = detector.stage_images();
+    render(&images.stretch, &images.edges, det, crop_centre(frame.width(), frame.height(), det), ann)
+}
+
 /// Saves an overlay PNG.
 pub fn save(img: &RgbImage, path: &Path) -> Result<()> {
     img.save_with_format(path, image::ImageFormat::Png).with_context(|| format!("cannot write {}", path.display()))

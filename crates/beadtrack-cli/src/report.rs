@@ -155,6 +155,16 @@ impl Page {
         let _ = writeln!(self.s, "<div class=\"plot\">{svg}</div>");
     }
 
+    /// An image (a data URI) with a caption.
+    fn figure(&mut self, alt: &str, src: &str, caption: &str) {
+        let _ = writeln!(
+            self.s,
+            "<figure><img alt=\"{}\" src=\"{src}\"><figcaption>{}</figcaption></figure>",
+            esc(alt),
+            esc(caption)
+        );
+    }
+
     fn pre(&mut self, t: &str) {
         let _ = writeln!(self.s, "<pre>{}</pre>", esc(t));
     }
@@ -412,11 +422,10 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
     if dir.join("path.png").is_file()
         && let Ok(img) = image::open(dir.join("path.png"))
     {
-        let _ = writeln!(
-            page.s,
-            "<figure><img alt=\"camera path on the plate image\" src=\"{}\" style=\"max-width:100%\">\
-             <figcaption>The camera's path drawn on the plate image (path.png).</figcaption></figure>",
-            png_data_uri(&img.to_rgb8())?
+        page.figure(
+            "camera path on the plate image",
+            &png_data_uri(&img.to_rgb8())?,
+            "The camera's path drawn on the plate image (path.png).",
         );
     }
 
@@ -475,9 +484,7 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
             truth_axis: &truth_axis,
             caption: &caption,
         };
-        let centre =
-            Point2::new((frame.width() as f64 - 1.0) / 2.0 - roi.0, (frame.height() as f64 - 1.0) / 2.0 - roi.1);
-        let img = overlay::render(&detector.stage_images().stretch, &detector.stage_images().edges, &det, centre, &ann);
+        let img = overlay::of_detector(&detector, &frame, &det, &ann);
         let mut text = format!("Frame {}: {}", l.step.index, d.action);
         if let Some(o) = l.truth["offset_mm"].as_f64() {
             let _ = write!(text, ", offset {o:.2} mm");
@@ -485,13 +492,7 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
         if !d.rejected.is_empty() {
             let _ = write!(text, "; rejected: {}", d.rejected.join("; "));
         }
-        let _ = writeln!(
-            page.s,
-            "<figure><img alt=\"annotated frame {}\" src=\"{}\"><figcaption>{}</figcaption></figure>",
-            l.step.index,
-            png_data_uri(&img)?,
-            esc(&text)
-        );
+        page.figure(&format!("annotated frame {}", l.step.index), &png_data_uri(&img)?, &text);
     }
     page.s.push_str("</div>\n");
     if !missing.is_empty() {
@@ -709,15 +710,8 @@ fn eval_report(dir: &Path) -> Result<String> {
             caption: &caption,
             ..Default::default()
         };
-        let centre =
-            Point2::new((frame.width() as f64 - 1.0) / 2.0 - roi.0, (frame.height() as f64 - 1.0) / 2.0 - roi.1);
-        let img = overlay::render(&detector.stage_images().stretch, &detector.stage_images().edges, &det, centre, &ann);
-        let _ = writeln!(
-            page.s,
-            "<figure><img alt=\"start frame of {0}\" src=\"{1}\"><figcaption>{0}</figcaption></figure>",
-            esc(name),
-            png_data_uri(&img)?
-        );
+        let img = overlay::of_detector(&detector, &frame, &det, &ann);
+        page.figure(&format!("start frame of {name}"), &png_data_uri(&img)?, name);
         detector.set_timing(true);
         for _ in 0..5 {
             if detector.detect(&frame).is_ok() {
