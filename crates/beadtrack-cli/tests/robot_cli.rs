@@ -122,7 +122,10 @@ fn path_correction_tracks_a_straight_bead_on_its_own_program() {
         tmp.path(),
     );
     assert_eq!(s["stop_reason"], "bead_end", "{s}");
-    assert!(s["mean_offset_mm"].as_f64().unwrap() < 0.1 && s["max_offset_mm"].as_f64().unwrap() < 0.6, "{s}");
+    // The program moves on between frames: the last frame, past the bead's
+    // end, may overshoot by up to one frame period of travel (25 mm/s x 40 ms
+    // = 1 mm); it measured 0.37 to 0.63 mm, depending on the machine's load.
+    assert!(s["mean_offset_mm"].as_f64().unwrap() < 0.1 && s["max_offset_mm"].as_f64().unwrap() < 1.0, "{s}");
     assert!(emu["max_lateral_mm"].as_f64().unwrap() <= 5.0, "{emu}");
 }
 
