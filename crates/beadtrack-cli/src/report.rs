@@ -571,13 +571,12 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
     Ok(page.finish())
 }
 
+/// A stop reason in words (`StopReason`'s Display), or its name and JSON.
 fn stop_text(stop: &Value, name: Option<&str>) -> String {
-    let detail = serde_json::from_value::<beadtrack_track::StopReason>(stop.clone())
-        .map(|s| s.to_string())
-        .unwrap_or_else(|_| compact(stop));
-    match name {
-        Some(n) => format!("{n} ({detail})"),
-        None => detail,
+    match (serde_json::from_value::<beadtrack_track::StopReason>(stop.clone()), name) {
+        (Ok(s), _) => s.to_string(),
+        (Err(_), Some(n)) => format!("{n} ({})", compact(stop)),
+        (Err(_), None) => compact(stop),
     }
 }
 
