@@ -26,14 +26,25 @@ fn cross(o: Point2, a: Point2, b: Point2) -> f64 {
 /// assert_eq!(hull.len(), 4);
 /// ```
 pub fn convex_hull(points: &mut Vec<Point2>) -> Vec<Point2> {
+    let mut hull = Vec::new();
+    convex_hull_into(points, &mut hull);
+    hull
+}
+
+/// [`convex_hull`] into a caller-owned buffer, so that a frame loop reuses
+/// its capacity instead of allocating a hull per frame.
+pub fn convex_hull_into(points: &mut Vec<Point2>, hull: &mut Vec<Point2>) {
     points.retain(|p| p.x.is_finite() && p.y.is_finite());
-    points.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    // Unstable: in place, no scratch buffer (the stable sort allocates one per
+    // call); equal keys are equal points, which dedup merges anyway.
+    points.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
     points.dedup();
+    hull.clear();
     let n = points.len();
     if n < 3 {
-        return points.clone();
+        hull.extend_from_slice(points);
+        return;
     }
-    let mut hull: Vec<Point2> = Vec::with_capacity(2 * n);
     // In raw (y-down) coordinates a positive cross product is a clockwise turn on screen.
     for &p in points.iter() {
         while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
@@ -51,7 +62,6 @@ pub fn convex_hull(points: &mut Vec<Point2>) -> Vec<Point2> {
     hull.pop();
     // The chain above runs clockwise on screen; reverse it, keeping the first point.
     hull[1..].reverse();
-    hull
 }
 
 /// The points that can be on the hull of a mask's set pixels: the leftmost

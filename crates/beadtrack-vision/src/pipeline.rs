@@ -246,38 +246,58 @@ impl Detector {
 
     /// Detects the bead in a frame of any sample type.
     pub fn detect(&mut self, frame: &AnyFrame) -> Result<BeadDetection, DetectError> {
-        self.detect_any(frame, false)
+        self.detect_any(frame, false, Vec::new())
+    }
+
+    /// [`Detector::detect`] into `out`, reusing the capacity of its hull:
+    /// in steady state a general-mode frame allocates nothing
+    /// (`tests/alloc.rs` counts). On an error `out` is left empty.
+    pub fn detect_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
+        let hull = std::mem::take(&mut out.hull);
+        *out = self.detect_any(frame, false, hull)?;
+        Ok(())
     }
 
     /// Detects and keeps every stage image (see [`Detector::stage_images`]).
     pub fn detect_with_stages(&mut self, frame: &AnyFrame) -> Result<BeadDetection, DetectError> {
-        self.detect_any(frame, true)
+        self.detect_any(frame, true, Vec::new())
     }
 
     /// Detects the bead in a 16-bit frame.
     pub fn detect_u16(&mut self, frame: &Frame<u16>) -> Result<BeadDetection, DetectError> {
-        self.run(frame, false)
+        self.run(frame, false, Vec::new())
     }
 
     /// Detects the bead in an 8-bit frame.
     pub fn detect_u8(&mut self, frame: &Frame<u8>) -> Result<BeadDetection, DetectError> {
-        self.run(frame, false)
+        self.run(frame, false, Vec::new())
     }
 
-    fn detect_any(&mut self, frame: &AnyFrame, stages: bool) -> Result<BeadDetection, DetectError> {
+    fn detect_any(
+        &mut self,
+        frame: &AnyFrame,
+        stages: bool,
+        hull_buf: Vec<Point2>,
+    ) -> Result<BeadDetection, DetectError> {
         match frame {
-            AnyFrame::U8(f) => self.run(f, stages),
-            AnyFrame::U16(f) => self.run(f, stages),
-            AnyFrame::F32(f) => self.run(f, stages),
-            AnyFrame::F64(f) => self.run(f, stages),
+            AnyFrame::U8(f) => self.run(f, stages, hull_buf),
+            AnyFrame::U16(f) => self.run(f, stages, hull_buf),
+            AnyFrame::F32(f) => self.run(f, stages, hull_buf),
+            AnyFrame::F64(f) => self.run(f, stages, hull_buf),
         }
     }
 
-    fn run<T: Stretchable>(&mut self, frame: &Frame<T>, stages: bool) -> Result<BeadDetection, DetectError> {
+    /// `hull_buf` is the buffer the detection's hull is written into.
+    fn run<T: Stretchable>(
+        &mut self,
+        frame: &Frame<T>,
+        stages: bool,
+        hull_buf: Vec<Point2>,
+    ) -> Result<BeadDetection, DetectError> {
         let mut clock = Clock::new(self.timing);
         let t0 = clock.last;
         let mut times = StageTimes::default();
-        let result = self.run_inner(frame, stages, &mut clock, &mut times);
+        let result = self.run_inner(frame, stages, &mut clock, &mut times, hull_buf);
         if let Some(t0) = t0 {
             times.total_s = t0.elapsed().as_secs_f64();
         }
@@ -291,6 +311,7 @@ impl Detector {
         stages: bool,
         clock: &mut Clock,
         times: &mut StageTimes,
+        mut hull_buf: Vec<Point2>,
     ) -> Result<BeadDetection, DetectError> {
         let cfg = &self.cfg;
         let ws = &mut self.ws;
@@ -326,6 +347,8 @@ impl Detector {
         let mode = cfg.mode;
         let source = cfg.canny_source();
         let mut det = BeadDetection::not_found(mode, roi, NoBeadReason::ConstantFrame);
+        hull_buf.clear();
+        det.hull = hull_buf;
         det.stretch_low = lim.low;
         det.stretch_high = lim.high;
         det.otsu_level = o.level;
@@ -396,7 +419,7 @@ impl Detector {
         }
 
         hull::row_extremes(&ws.images.edges, &mut ws.points);
-        det.hull = hull::convex_hull(&mut ws.points);
+        hull::convex_hull_into(&mut ws.points, &mut det.hull);
         times.hull_s = clock.lap();
 
         let (rw, rh) = (roi.width, roi.height);
