@@ -251,11 +251,22 @@ impl Detector {
 
     /// [`Detector::detect`] into `out`, reusing the capacity of its hull:
     /// in steady state a general-mode frame allocates nothing
-    /// (`tests/alloc.rs` counts). On an error `out` is left empty.
+    /// (`tests/alloc.rs` counts). On an error `out` reads as no bead
+    /// (`found` false, no hull, no rectangle), so a stale result cannot pass.
     pub fn detect_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
         let hull = std::mem::take(&mut out.hull);
-        *out = self.detect_any(frame, false, hull)?;
-        Ok(())
+        match self.detect_any(frame, false, hull) {
+            Ok(d) => {
+                *out = d;
+                Ok(())
+            }
+            Err(e) => {
+                out.found = false;
+                out.rect = None;
+                out.center = None;
+                Err(e)
+            }
+        }
     }
 
     /// Detects and keeps every stage image (see [`Detector::stage_images`]).

@@ -50,6 +50,10 @@ fn general_mode_detection_allocates_nothing_per_frame_in_steady_state() {
         "{blocks} allocations ({} bytes) in {frames_run} frames",
         after.total_bytes - before.total_bytes
     );
+    // A frame that cannot be read leaves no stale bead behind.
+    let nan = AnyFrame::F32(Frame::from_vec(8, 8, vec![f32::NAN; 64]).unwrap());
+    assert!(detector.detect_into(&nan, &mut det).is_err());
+    assert!(!det.found && det.hull.is_empty() && det.rect.is_none());
     // The counter counts: the allocating API is seen.
     let before = dhat::HeapStats::get();
     let _ = detector.detect(&frames[0]).unwrap();
