@@ -17,6 +17,7 @@
 //! ([`percentile_high_threshold`]) or a fixed value; low = 0.4 × high.
 
 use beadtrack_core::Frame;
+use multiversion::multiversion;
 use serde::{Deserialize, Serialize};
 
 /// Gradient magnitude norm.
@@ -75,55 +76,72 @@ pub struct CannyScratch {
 const TG22: i64 = 13573;
 const SHIFT: u32 = 15;
 
+/// Sizes the buffers for a `w`×`h` source. Interiors are overwritten by
+/// every frame, so they are only cleared when the size changes; the
+/// one-pixel borders of `mag` and `map` stay zero.
+fn prepare(s: &mut CannyScratch, w: usize, h: usize, norm: GradientNorm) {
+    s.norm = norm;
+    if s.width != w || s.height != h || s.dx.len() != w * h || s.mag.len() != (w + 2) * (h + 2) {
+        s.width = w;
+        s.height = h;
+        s.dx.clear();
+        s.dx.resize(w * h, 0);
+        s.dy.clear();
+        s.dy.resize(w * h, 0);
+        s.mag.clear();
+        s.mag.resize((w + 2) * (h + 2), 0);
+        s.map.clear();
+        s.map.resize((w + 2) * (h + 2), 0);
+        s.vsum.clear();
+        s.vsum.resize(w + 2, 0);
+        s.vdiff.clear();
+        s.vdiff.resize(w + 2, 0);
+    }
+}
+
+/// Sobel gradient of row `y` into `dx`, `dy` and `mag`.
+#[inline(always)]
+fn gradient_row(src: &Frame<u8>, y: usize, s: &mut CannyScratch) {
+    let (w, h) = (s.width, s.height);
+    let a = &src.row(y.saturating_sub(1))[..w];
+    let b = &src.row(y)[..w];
+    let c = &src.row((y + 1).min(h - 1))[..w];
+    {
+        let (vs, vd) = (&mut s.vsum[1..=w], &mut s.vdiff[1..=w]);
+        for x in 0..w {
+            let (a, b, c) = (i32::from(a[x]), i32::from(b[x]), i32::from(c[x]));
+            vs[x] = a + 2 * b + c;
+            vd[x] = c - a;
+        }
+    }
+    s.vsum[0] = s.vsum[1];
+    s.vsum[w + 1] = s.vsum[w];
+    s.vdiff[0] = s.vdiff[1];
+    s.vdiff[w + 1] = s.vdiff[w];
+    let dxr = &mut s.dx[y * w..(y + 1) * w];
+    let dyr = &mut s.dy[y * w..(y + 1) * w];
+    let magr = &mut s.mag[(y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w];
+    let (vs, vd) = (&s.vsum[..w + 2], &s.vdiff[..w + 2]);
+    let l2 = s.norm == GradientNorm::L2;
+    for x in 0..w {
+        let gx = vs[x + 2] - vs[x];
+        let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
+        dxr[x] = gx as i16;
+        dyr[x] = gy as i16;
+        magr[x] = if l2 { gx * gx + gy * gy } else { gx.abs() + gy.abs() };
+    }
+}
+
 /// Sobel gradients and magnitudes of `src` into the scratch buffers.
+#[multiversion(targets("x86_64+avx2+fma"))]
 pub fn gradient(src: &Frame<u8>, norm: GradientNorm, s: &mut CannyScratch) {
     let (w, h) = (src.width(), src.height());
-    s.width = w;
-    s.height = h;
-    s.norm = norm;
-    s.dx.clear();
-    s.dx.resize(w * h, 0);
-    s.dy.clear();
-    s.dy.resize(w * h, 0);
-    s.mag.clear();
-    s.mag.resize((w + 2) * (h + 2), 0);
-    if w == 0 || h == 0 {
+    prepare(s, w, h, norm);
+    if w == 0 {
         return;
     }
-    s.vsum.clear();
-    s.vsum.resize(w + 2, 0);
-    s.vdiff.clear();
-    s.vdiff.resize(w + 2, 0);
     for y in 0..h {
-        let a = src.row(y.saturating_sub(1));
-        let b = src.row(y);
-        let c = src.row((y + 1).min(h - 1));
-        {
-            let (vs, vd) = (&mut s.vsum[1..=w], &mut s.vdiff[1..=w]);
-            for x in 0..w {
-                let (a, b, c) = (i32::from(a[x]), i32::from(b[x]), i32::from(c[x]));
-                vs[x] = a + 2 * b + c;
-                vd[x] = c - a;
-            }
-        }
-        s.vsum[0] = s.vsum[1];
-        s.vsum[w + 1] = s.vsum[w];
-        s.vdiff[0] = s.vdiff[1];
-        s.vdiff[w + 1] = s.vdiff[w];
-        let dxr = &mut s.dx[y * w..(y + 1) * w];
-        let dyr = &mut s.dy[y * w..(y + 1) * w];
-        let magr = &mut s.mag[(y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w];
-        let (vs, vd) = (&s.vsum, &s.vdiff);
-        for x in 0..w {
-            let gx = vs[x + 2] - vs[x];
-            let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
-            dxr[x] = gx as i16;
-            dyr[x] = gy as i16;
-            magr[x] = match norm {
-                GradientNorm::L1 => gx.abs() + gy.abs(),
-                GradientNorm::L2 => gx * gx + gy * gy,
-            };
-        }
+        gradient_row(src, y, s);
     }
 }
 
@@ -184,7 +202,7 @@ fn int_threshold(t: f64, norm: GradientNorm) -> i64 {
 /// vectorises: on noisy IR frames every comparison is a coin toss, and this
 /// form measured about 3× faster than a branchy per-pixel loop on the bench
 /// frames (`beadtrack bench`).
-#[inline]
+#[inline(always)]
 fn nms_row(rows: [&[i32]; 3], dx: &[i16], dy: &[i16], (low, high): (i32, i32), symmetric: bool, map_row: &mut [u8]) {
     let w = map_row.len();
     let (dx, dy) = (&dx[..w], &dy[..w]);
@@ -226,45 +244,72 @@ fn nms_row(rows: [&[i32]; 3], dx: &[i16], dy: &[i16], (low, high): (i32, i32), s
     }
 }
 
-/// Non-maximum suppression and hysteresis on the gradient of the last
-/// [`gradient`] call. Writes 255 for edges into `dst`; returns the edge count.
-pub fn hysteresis(s: &mut CannyScratch, params: CannyParams, dst: &mut Frame<u8>) -> usize {
-    let (w, h) = (s.width, s.height);
-    dst.reshape(w, h);
-    if w == 0 || h == 0 {
-        return 0;
+/// Integer hysteresis thresholds and the plateau rule of one run.
+#[derive(Clone, Copy)]
+struct Nms {
+    low: i32,
+    high: i32,
+    symmetric: bool,
+}
+
+impl Nms {
+    fn new(params: CannyParams) -> Self {
+        let (lo_f, hi_f) = if params.low > params.high { (params.high, params.low) } else { (params.low, params.high) };
+        let low = int_threshold(lo_f, params.norm).min(i64::from(i32::MAX)) as i32;
+        let high = int_threshold(hi_f, params.norm).min(i64::from(i32::MAX)) as i32;
+        Nms { low, high, symmetric: params.ties == NmsTies::Symmetric }
     }
-    let (lo_f, hi_f) = if params.low > params.high { (params.high, params.low) } else { (params.low, params.high) };
-    let low = int_threshold(lo_f, params.norm);
-    let high = int_threshold(hi_f, params.norm);
-    let mw = w + 2;
-    s.map.clear();
-    s.map.resize(mw * (h + 2), 0);
-    s.stack.clear();
-    let (low, high) = (low.min(i64::from(i32::MAX)) as i32, high.min(i64::from(i32::MAX)) as i32);
-    let symmetric = params.ties == NmsTies::Symmetric;
-    for y in 0..h {
-        let prev = &s.mag[y * mw..(y + 1) * mw];
-        let cur = &s.mag[(y + 1) * mw..(y + 2) * mw];
-        let next = &s.mag[(y + 2) * mw..(y + 3) * mw];
-        let map_row = &mut s.map[(y + 1) * mw + 1..(y + 1) * mw + 1 + w];
-        nms_row(
-            [prev, cur, next],
-            &s.dx[y * w..(y + 1) * w],
-            &s.dy[y * w..(y + 1) * w],
-            (low, high),
-            symmetric,
-            map_row,
-        );
-        // Strong pixels are few: skip chunks without one in a vectorised test.
-        let base = (y + 1) * mw + 1;
-        for (c, chunk) in map_row.chunks(32).enumerate() {
-            if chunk.iter().fold(0u8, |a, &b| a | b) & 2 != 0 {
-                let at = base + 32 * c;
-                s.stack.extend(chunk.iter().enumerate().filter(|&(_, &v)| v == 2).map(|(x, _)| (at + x) as u32));
-            }
+}
+
+/// Non-maximum suppression of row `y` into the map; strong pixels go on the stack.
+#[inline(always)]
+fn nms_at(s: &mut CannyScratch, y: usize, nms: Nms) {
+    let (w, mw) = (s.width, s.width + 2);
+    let map_row = &mut s.map[(y + 1) * mw + 1..(y + 1) * mw + 1 + w];
+    nms_row(
+        [&s.mag[y * mw..(y + 1) * mw], &s.mag[(y + 1) * mw..(y + 2) * mw], &s.mag[(y + 2) * mw..(y + 3) * mw]],
+        &s.dx[y * w..(y + 1) * w],
+        &s.dy[y * w..(y + 1) * w],
+        (nms.low, nms.high),
+        nms.symmetric,
+        map_row,
+    );
+    // Strong pixels are few: a bit mask per 32 pixels (one vector compare
+    // and movemask) and its set bits, instead of a scalar scan.
+    let base = (y + 1) * mw + 1;
+    let mut chunks = map_row.chunks_exact(32);
+    for (c, chunk) in chunks.by_ref().enumerate() {
+        let mut bits = eq_mask32(chunk, 2);
+        while bits != 0 {
+            s.stack.push((base + 32 * c + bits.trailing_zeros() as usize) as u32);
+            bits &= bits - 1;
         }
     }
+    let tail = w - chunks.remainder().len();
+    for (x, &v) in chunks.remainder().iter().enumerate() {
+        if v == 2 {
+            s.stack.push((base + tail + x) as u32);
+        }
+    }
+}
+
+/// Bit `i` set where `chunk[i] == value`, for a 32-pixel chunk.
+#[inline(always)]
+fn eq_mask32(chunk: &[u8], value: u8) -> u32 {
+    let chunk: &[u8; 32] = chunk.try_into().unwrap_or(&[0; 32]);
+    let mut bits = 0u32;
+    for (i, &v) in chunk.iter().enumerate() {
+        bits |= u32::from(v == value) << i;
+    }
+    bits
+}
+
+/// Follows weak pixels from the strong ones on the stack, then writes the
+/// edge map (255 = edge) and, when asked, each row's leftmost and rightmost
+/// edge pixel (the only hull candidates, see [`crate::hull::row_extremes`]).
+#[inline(always)]
+fn trace(s: &mut CannyScratch, dst: &mut Frame<u8>, mut extremes: Option<&mut Vec<beadtrack_core::Point2>>) -> usize {
+    let (w, h, mw) = (s.width, s.height, s.width + 2);
     let offs =
         [-(mw as isize) - 1, -(mw as isize), -(mw as isize) + 1, -1, 1, mw as isize - 1, mw as isize, mw as isize + 1];
     while let Some(j) = s.stack.pop() {
@@ -276,16 +321,93 @@ pub fn hysteresis(s: &mut CannyScratch, params: CannyParams, dst: &mut Frame<u8>
             }
         }
     }
+    if let Some(e) = extremes.as_deref_mut() {
+        e.clear();
+    }
     let mut count = 0;
     for y in 0..h {
         let src = &s.map[(y + 1) * mw + 1..(y + 1) * mw + 1 + w];
-        for (o, &v) in dst.row_mut(y).iter_mut().zip(src) {
-            let edge = v == 2;
-            *o = u8::from(edge).wrapping_neg();
-            count += usize::from(edge);
+        let row = dst.row_mut(y);
+        for (o, &v) in row.iter_mut().zip(src) {
+            *o = u8::from(v == 2).wrapping_neg();
+        }
+        // First and last edge pixel, and the count, from 32-pixel bit masks.
+        let (mut first, mut last, mut row_count) = (usize::MAX, 0usize, 0usize);
+        let mut chunks = src.chunks_exact(32);
+        for (c, chunk) in chunks.by_ref().enumerate() {
+            let bits = eq_mask32(chunk, 2);
+            if bits != 0 {
+                first = first.min(32 * c + bits.trailing_zeros() as usize);
+                last = 32 * c + 31 - bits.leading_zeros() as usize;
+                row_count += bits.count_ones() as usize;
+            }
+        }
+        let tail = w - chunks.remainder().len();
+        for (x, &v) in chunks.remainder().iter().enumerate() {
+            if v == 2 {
+                first = first.min(tail + x);
+                last = tail + x;
+                row_count += 1;
+            }
+        }
+        count += row_count;
+        if let Some(e) = extremes.as_deref_mut().filter(|_| row_count > 0) {
+            e.push(beadtrack_core::Point2::new(first as f64, y as f64));
+            if last != first {
+                e.push(beadtrack_core::Point2::new(last as f64, y as f64));
+            }
         }
     }
     count
+}
+
+/// Non-maximum suppression and hysteresis on the gradient of the last
+/// [`gradient`] call. Writes 255 for edges into `dst`; returns the edge count.
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub fn hysteresis(s: &mut CannyScratch, params: CannyParams, dst: &mut Frame<u8>) -> usize {
+    let (w, h) = (s.width, s.height);
+    dst.reshape(w, h);
+    if w == 0 || h == 0 {
+        return 0;
+    }
+    let nms = Nms::new(params);
+    s.stack.clear();
+    for y in 0..h {
+        nms_at(s, y, nms);
+    }
+    trace(s, dst, None)
+}
+
+/// [`canny`] with each row's suppression right after the gradient of the row
+/// below it, while both are in cache, and the hull candidates collected in
+/// the final pass. Returns the edge count.
+#[multiversion(targets("x86_64+avx2+fma"))]
+pub fn canny_with_extremes(
+    src: &Frame<u8>,
+    params: CannyParams,
+    s: &mut CannyScratch,
+    dst: &mut Frame<u8>,
+    mut extremes: Option<&mut Vec<beadtrack_core::Point2>>,
+) -> usize {
+    let (w, h) = (src.width(), src.height());
+    prepare(s, w, h, params.norm);
+    dst.reshape(w, h);
+    if let Some(e) = extremes.as_deref_mut() {
+        e.clear();
+    }
+    if w == 0 || h == 0 {
+        return 0;
+    }
+    let nms = Nms::new(params);
+    s.stack.clear();
+    gradient_row(src, 0, s);
+    for y in 0..h {
+        if y + 1 < h {
+            gradient_row(src, y + 1, s);
+        }
+        nms_at(s, y, nms);
+    }
+    trace(s, dst, extremes)
 }
 
 /// Canny edge map of `src` into `dst` (255 = edge); returns the edge count.
@@ -301,8 +423,7 @@ pub fn hysteresis(s: &mut CannyScratch, params: CannyParams, dst: &mut Frame<u8>
 /// assert_eq!(n, 6); // one pixel per row
 /// ```
 pub fn canny(src: &Frame<u8>, params: CannyParams, scratch: &mut CannyScratch, dst: &mut Frame<u8>) -> usize {
-    gradient(src, params.norm, scratch);
-    hysteresis(scratch, params, dst)
+    canny_with_extremes(src, params, scratch, dst, None)
 }
 
 #[cfg(test)]

@@ -35,10 +35,31 @@ pub fn convex_hull(points: &mut Vec<Point2>) -> Vec<Point2> {
 /// its capacity instead of allocating a hull per frame.
 pub fn convex_hull_into(points: &mut Vec<Point2>, hull: &mut Vec<Point2>) {
     points.retain(|p| p.x.is_finite() && p.y.is_finite());
-    // Unstable: in place, no scratch buffer (the stable sort allocates one per
-    // call); equal keys are equal points, which dedup merges anyway.
-    points.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
-    points.dedup();
+    // Row extremes ([`row_extremes`], or Canny's fused pass) come strictly
+    // ordered by row, then column: the monotone chain runs on that order as
+    // it is (y as the primary axis), which saves the sort, and the result is
+    // turned to the canonical start and direction afterwards.
+    let by_rows = points.windows(2).all(|w| w[0].y.total_cmp(&w[1].y).then(w[0].x.total_cmp(&w[1].x)).is_lt());
+    if !by_rows {
+        // Unstable: in place, no scratch buffer (the stable sort allocates
+        // one per call); equal keys are equal points, which dedup merges.
+        points.sort_unstable_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+        points.dedup();
+    }
+    monotone_chain(points, hull);
+    if by_rows {
+        if hull.len() >= 3 && signed_area(hull) > 0.0 {
+            hull[1..].reverse();
+        }
+        let start = (0..hull.len())
+            .min_by(|&i, &j| hull[i].x.total_cmp(&hull[j].x).then(hull[i].y.total_cmp(&hull[j].y)))
+            .unwrap_or(0);
+        hull.rotate_left(start);
+    }
+}
+
+/// Andrew's monotone chain over points sorted (either way) without duplicates.
+fn monotone_chain(points: &[Point2], hull: &mut Vec<Point2>) {
     hull.clear();
     let n = points.len();
     if n < 3 {
@@ -60,7 +81,8 @@ pub fn convex_hull_into(points: &mut Vec<Point2>, hull: &mut Vec<Point2>) {
         hull.push(p);
     }
     hull.pop();
-    // The chain above runs clockwise on screen; reverse it, keeping the first point.
+    // For points sorted by x the chain runs clockwise on screen; reverse it,
+    // keeping the first point.
     hull[1..].reverse();
 }
 
@@ -165,6 +187,19 @@ mod tests {
             if want.len() >= 3 {
                 prop_assert_eq!(got, want);
             }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn row_ordered_input_gives_the_same_hull(raw in proptest::collection::vec((0i32..12, 0i32..12), 1..40)) {
+            let mut pts: Vec<Point2> = raw.iter().map(|&(x, y)| Point2::new(x as f64, y as f64)).collect();
+            let want = convex_hull(&mut pts.clone());
+            pts.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+            pts.dedup();
+            let mut got = Vec::new();
+            convex_hull_into(&mut pts, &mut got);
+            prop_assert_eq!(got, want);
         }
     }
 

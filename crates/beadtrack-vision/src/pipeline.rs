@@ -120,39 +120,26 @@ pub struct Detector {
 
 /// Samples the pipeline can stretch.
 trait Stretchable: Pixel {
-    fn limits(
+    /// stretchlim and imadjust into `dst`; returns the limits.
+    fn stretch(
         v: &FrameView<'_, Self>,
-        cfg: &DetectConfig,
-        s: &mut StretchScratch,
-    ) -> Result<StretchLimits, DetectError>;
-    fn adjust(
-        v: &FrameView<'_, Self>,
-        lim: StretchLimits,
         cfg: &DetectConfig,
         s: &mut StretchScratch,
         dst: &mut Frame<u8>,
-    );
+    ) -> Result<StretchLimits, DetectError>;
     fn wrap(f: Frame<Self>) -> AnyFrame;
 }
 
 macro_rules! int_stretchable {
     ($t:ty, $v:ident) => {
         impl Stretchable for $t {
-            fn limits(
+            fn stretch(
                 v: &FrameView<'_, Self>,
-                cfg: &DetectConfig,
-                s: &mut StretchScratch,
-            ) -> Result<StretchLimits, DetectError> {
-                Ok(stretch::stretch_limits_int(v, &cfg.stretch, s))
-            }
-            fn adjust(
-                v: &FrameView<'_, Self>,
-                lim: StretchLimits,
                 cfg: &DetectConfig,
                 s: &mut StretchScratch,
                 dst: &mut Frame<u8>,
-            ) {
-                stretch::adjust_int_to_u8::<$t>(v, lim, &cfg.stretch, s, dst)
+            ) -> Result<StretchLimits, DetectError> {
+                Ok(stretch::stretch_int_to_u8::<$t>(v, &cfg.stretch, s, dst))
             }
             fn wrap(f: Frame<Self>) -> AnyFrame {
                 AnyFrame::$v(f)
@@ -166,25 +153,16 @@ int_stretchable!(u16, U16);
 macro_rules! float_stretchable {
     ($t:ty, $v:ident) => {
         impl Stretchable for $t {
-            fn limits(
+            fn stretch(
                 v: &FrameView<'_, Self>,
                 cfg: &DetectConfig,
                 s: &mut StretchScratch,
-            ) -> Result<StretchLimits, DetectError> {
-                stretch::stretch_limits_float(v, &cfg.stretch, s).map_err(|(count, x, y)| DetectError::NonFinite {
-                    count,
-                    x,
-                    y,
-                })
-            }
-            fn adjust(
-                v: &FrameView<'_, Self>,
-                lim: StretchLimits,
-                cfg: &DetectConfig,
-                _s: &mut StretchScratch,
                 dst: &mut Frame<u8>,
-            ) {
-                stretch::adjust_float_to_u8(v, lim, &cfg.stretch, dst)
+            ) -> Result<StretchLimits, DetectError> {
+                let lim = stretch::stretch_limits_float(v, &cfg.stretch, s)
+                    .map_err(|(count, x, y)| DetectError::NonFinite { count, x, y })?;
+                stretch::adjust_float_to_u8(v, lim, &cfg.stretch, dst);
+                Ok(lim)
             }
             fn wrap(f: Frame<Self>) -> AnyFrame {
                 AnyFrame::$v(f)
@@ -337,8 +315,7 @@ impl Detector {
         }
         times.crop_s = clock.lap();
 
-        let lim = T::limits(&view, cfg, &mut ws.stretch)?;
-        T::adjust(&view, lim, cfg, &mut ws.stretch, &mut ws.images.stretch);
+        let lim = T::stretch(&view, cfg, &mut ws.stretch, &mut ws.images.stretch)?;
         times.stretch_s = clock.lap();
 
         median::median_filter(
@@ -394,20 +371,44 @@ impl Detector {
             return Ok(det);
         }
         let src = if source == CannySource::Morph { &ws.images.morph } else { &ws.images.median };
-        canny::gradient(src, cfg.canny.gradient, &mut ws.canny);
-        let high = match cfg.canny.high {
-            CannyHigh::Otsu { scale, of: OtsuScale::MaxGradient } => {
-                scale * f64::from(o.level) / 255.0 * canny::max_magnitude(&ws.canny)
+        // Thresholds known before the gradient take the fused pass, which
+        // also collects the hull candidates; the others need the whole
+        // gradient first.
+        let known = match cfg.canny.high {
+            CannyHigh::Otsu { scale, of: OtsuScale::GrayLevels } => Some(scale * f64::from(o.level)),
+            CannyHigh::Fixed { value } => Some(value),
+            _ => None,
+        };
+        let norm = cfg.canny.gradient;
+        let params = |high: f64| CannyParams { low: cfg.canny.low_ratio * high, high, norm, ties: cfg.canny.nms_ties };
+        let (high, n_edges) = match known {
+            Some(high) => {
+                let n = canny::canny_with_extremes(
+                    src,
+                    params(high),
+                    &mut ws.canny,
+                    &mut ws.images.edges,
+                    Some(&mut ws.points),
+                );
+                (high, n)
             }
-            CannyHigh::Otsu { scale, of: OtsuScale::GrayLevels } => scale * f64::from(o.level),
-            CannyHigh::Percentile { not_edge_fraction } => {
-                canny::percentile_high_threshold(&ws.canny, not_edge_fraction)
+            None => {
+                canny::gradient(src, norm, &mut ws.canny);
+                let high = match cfg.canny.high {
+                    CannyHigh::Otsu { scale, .. } => {
+                        scale * f64::from(o.level) / 255.0 * canny::max_magnitude(&ws.canny)
+                    }
+                    CannyHigh::Percentile { not_edge_fraction } => {
+                        canny::percentile_high_threshold(&ws.canny, not_edge_fraction)
+                    }
+                    CannyHigh::Fixed { value } => value,
+                };
+                let n = canny::hysteresis(&mut ws.canny, params(high), &mut ws.images.edges);
+                hull::row_extremes(&ws.images.edges, &mut ws.points);
+                (high, n)
             }
-            CannyHigh::Fixed { value } => value,
         };
         let low = cfg.canny.low_ratio * high;
-        let params = CannyParams { low, high, norm: cfg.canny.gradient, ties: cfg.canny.nms_ties };
-        let n_edges = canny::hysteresis(&mut ws.canny, params, &mut ws.images.edges);
         det.canny_low = low;
         det.canny_high = high;
         det.edge_pixels = n_edges;
@@ -429,7 +430,6 @@ impl Detector {
             return Ok(det);
         }
 
-        hull::row_extremes(&ws.images.edges, &mut ws.points);
         hull::convex_hull_into(&mut ws.points, &mut det.hull);
         times.hull_s = clock.lap();
 

@@ -28,11 +28,30 @@ pub struct StretchLimits {
 /// Bins of the float-frame histogram.
 const FLOAT_BINS: usize = 65536;
 
-/// Reusable histogram memory for [`stretch_limits`].
+/// Reusable histogram memory for the stretch functions.
 #[derive(Debug, Default, Clone)]
 pub struct StretchScratch {
     hist: Vec<u32>,
     lut: Vec<u8>,
+}
+
+/// Bins of the integer histogram and lookup table: one per 16-bit value, so
+/// that a sample indexes them directly with no bounds check.
+const INT_BINS: usize = 65536;
+
+impl StretchScratch {
+    /// The histogram and the lookup table, one entry per 16-bit value.
+    fn int_tables(&mut self) -> (&mut [u32; INT_BINS], &mut [u8; INT_BINS]) {
+        if self.hist.len() != INT_BINS {
+            self.hist = vec![0; INT_BINS];
+        }
+        if self.lut.len() != INT_BINS {
+            self.lut = vec![0; INT_BINS];
+        }
+        let hist: &mut [u32; INT_BINS] = (&mut self.hist[..]).try_into().expect("sized above");
+        let lut: &mut [u8; INT_BINS] = (&mut self.lut[..]).try_into().expect("sized above");
+        (hist, lut)
+    }
 }
 
 /// Finds the first bin where the cumulative fraction crosses each tolerance.
@@ -66,24 +85,53 @@ fn int_limits(hist: &[u32], offset: usize, total: u64, full_max: f64, cfg: &Stre
 
 /// Stretch limits of an 8- or 16-bit view, MATLAB `stretchlim` semantics.
 ///
-/// The histogram spans only the view's min..max, so a 14-bit frame touches a
-/// few thousand bins rather than 65536.
+/// The histogram is cleared and scanned only over the view's min..max, so a
+/// 14-bit frame touches a few thousand bins rather than 65536.
 pub fn stretch_limits_int<T: IntSample>(
     view: &FrameView<'_, T>,
     cfg: &StretchConfig,
     scratch: &mut StretchScratch,
 ) -> StretchLimits {
     let (min, max) = int_min_max(view);
-    let span = max - min + 1;
-    let hist = &mut scratch.hist;
-    hist.clear();
-    hist.resize(span, 0);
+    if min > max {
+        return StretchLimits { low: 0.0, high: T::FULL_MAX };
+    }
+    int_limits_in_range(view, (min, max), cfg, scratch)
+}
+
+fn int_limits_in_range<T: IntSample>(
+    view: &FrameView<'_, T>,
+    (min, max): (usize, usize),
+    cfg: &StretchConfig,
+    scratch: &mut StretchScratch,
+) -> StretchLimits {
+    let (hist, _) = scratch.int_tables();
+    hist[min..=max].fill(0);
     for row in view.rows() {
         for &v in row {
-            hist[v.index() - min] += 1;
+            hist[v.index() & (INT_BINS - 1)] += 1;
         }
     }
-    int_limits(hist, min, view.pixel_count() as u64, T::FULL_MAX, cfg)
+    int_limits(&hist[min..=max], min, view.pixel_count() as u64, T::FULL_MAX, cfg)
+}
+
+/// `imadjust(I, stretchlim(I))` of an 8- or 16-bit view into an 8-bit frame
+/// in one call: the min..max scan is shared by the histogram and the lookup
+/// table. Returns the limits.
+pub fn stretch_int_to_u8<T: IntSample>(
+    view: &FrameView<'_, T>,
+    cfg: &StretchConfig,
+    scratch: &mut StretchScratch,
+    dst: &mut Frame<u8>,
+) -> StretchLimits {
+    let (min, max) = int_min_max(view);
+    if min > max {
+        dst.reshape(view.width(), view.height());
+        return StretchLimits { low: 0.0, high: T::FULL_MAX };
+    }
+    let lim = int_limits_in_range(view, (min, max), cfg, scratch);
+    adjust_in_range(view, (min, max), lim, cfg, scratch, dst);
+    lim
 }
 
 /// Integer samples with a histogram bin per value.
@@ -251,15 +299,29 @@ pub fn adjust_int_to_u8<T: IntSample>(
     dst: &mut Frame<u8>,
 ) {
     let (min, max) = int_min_max(view);
-    let lut = &mut scratch.lut;
-    lut.clear();
-    lut.extend((min..=max).map(|v| stretch_sample(v as f64, lim, T::FULL_MAX, cfg)));
+    dst.reshape(view.width(), view.height());
+    if min <= max {
+        adjust_in_range(view, (min, max), lim, cfg, scratch, dst);
+    }
+}
+
+fn adjust_in_range<T: IntSample>(
+    view: &FrameView<'_, T>,
+    (min, max): (usize, usize),
+    lim: StretchLimits,
+    cfg: &StretchConfig,
+    scratch: &mut StretchScratch,
+    dst: &mut Frame<u8>,
+) {
+    let (_, lut) = scratch.int_tables();
+    for (v, o) in (min..=max).zip(&mut lut[min..=max]) {
+        *o = stretch_sample(v as f64, lim, T::FULL_MAX, cfg);
+    }
     dst.reshape(view.width(), view.height());
     let w = view.width();
-    for (y, row) in view.rows().enumerate() {
-        let out = &mut dst.as_mut_slice()[y * w..(y + 1) * w];
+    for (row, out) in view.rows().zip(dst.as_mut_slice().chunks_exact_mut(w.max(1))) {
         for (o, &v) in out.iter_mut().zip(row) {
-            *o = lut[v.index() - min];
+            *o = lut[v.index() & (INT_BINS - 1)];
         }
     }
 }
