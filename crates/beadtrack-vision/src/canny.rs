@@ -59,12 +59,15 @@ pub struct CannyParams {
 /// Reusable memory for [`canny`].
 #[derive(Debug, Default, Clone)]
 pub struct CannyScratch {
-    vsum: Vec<i32>,
-    vdiff: Vec<i32>,
+    vsum: Vec<i16>,
+    vdiff: Vec<i16>,
     dx: Vec<i16>,
     dy: Vec<i16>,
-    /// Magnitudes (L1, or squared L2) with a one-pixel zero border.
+    /// Squared L2 magnitudes with a one-pixel zero border (L2 runs only).
     mag: Vec<i32>,
+    /// L1 magnitudes (at most 2040), with a one-pixel zero border: 16-bit
+    /// lanes make suppression twice as wide per vector (L1 runs only).
+    mag16: Vec<i16>,
     map: Vec<u8>,
     stack: Vec<u32>,
     width: usize,
@@ -74,14 +77,15 @@ pub struct CannyScratch {
 
 /// tan(22.5°) in Q15, as OpenCV.
 const TG22: i64 = 13573;
-const SHIFT: u32 = 15;
 
 /// Sizes the buffers for a `w`×`h` source. Interiors are overwritten by
 /// every frame, so they are only cleared when the size changes; the
 /// one-pixel borders of `mag` and `map` stay zero.
 fn prepare(s: &mut CannyScratch, w: usize, h: usize, norm: GradientNorm) {
     s.norm = norm;
-    if s.width != w || s.height != h || s.dx.len() != w * h || s.mag.len() != (w + 2) * (h + 2) {
+    let n_mag = (w + 2) * (h + 2);
+    let (l1, l2) = if norm == GradientNorm::L1 { (n_mag, 0) } else { (0, n_mag) };
+    if s.width != w || s.height != h || s.dx.len() != w * h || s.mag.len() != l2 || s.mag16.len() != l1 {
         s.width = w;
         s.height = h;
         s.dx.clear();
@@ -89,7 +93,9 @@ fn prepare(s: &mut CannyScratch, w: usize, h: usize, norm: GradientNorm) {
         s.dy.clear();
         s.dy.resize(w * h, 0);
         s.mag.clear();
-        s.mag.resize((w + 2) * (h + 2), 0);
+        s.mag.resize(l2, 0);
+        s.mag16.clear();
+        s.mag16.resize(l1, 0);
         s.map.clear();
         s.map.resize((w + 2) * (h + 2), 0);
         s.vsum.clear();
@@ -108,8 +114,9 @@ fn gradient_row(src: &Frame<u8>, y: usize, s: &mut CannyScratch) {
     let c = &src.row((y + 1).min(h - 1))[..w];
     {
         let (vs, vd) = (&mut s.vsum[1..=w], &mut s.vdiff[1..=w]);
+        // 16-bit lanes: a Sobel sum is at most 4 × 255.
         for x in 0..w {
-            let (a, b, c) = (i32::from(a[x]), i32::from(b[x]), i32::from(c[x]));
+            let (a, b, c) = (i16::from(a[x]), i16::from(b[x]), i16::from(c[x]));
             vs[x] = a + 2 * b + c;
             vd[x] = c - a;
         }
@@ -120,15 +127,27 @@ fn gradient_row(src: &Frame<u8>, y: usize, s: &mut CannyScratch) {
     s.vdiff[w + 1] = s.vdiff[w];
     let dxr = &mut s.dx[y * w..(y + 1) * w];
     let dyr = &mut s.dy[y * w..(y + 1) * w];
-    let magr = &mut s.mag[(y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w];
+    let at = (y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w;
     let (vs, vd) = (&s.vsum[..w + 2], &s.vdiff[..w + 2]);
-    let l2 = s.norm == GradientNorm::L2;
-    for x in 0..w {
-        let gx = vs[x + 2] - vs[x];
-        let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
-        dxr[x] = gx as i16;
-        dyr[x] = gy as i16;
-        magr[x] = if l2 { gx * gx + gy * gy } else { gx.abs() + gy.abs() };
+    if s.norm == GradientNorm::L2 {
+        let magr = &mut s.mag[at];
+        for x in 0..w {
+            let gx = vs[x + 2] - vs[x];
+            let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
+            dxr[x] = gx;
+            dyr[x] = gy;
+            let (gx, gy) = (i32::from(gx), i32::from(gy));
+            magr[x] = gx * gx + gy * gy;
+        }
+    } else {
+        let magr = &mut s.mag16[at];
+        for x in 0..w {
+            let gx = vs[x + 2] - vs[x];
+            let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
+            dxr[x] = gx;
+            dyr[x] = gy;
+            magr[x] = gx.abs() + gy.abs();
+        }
     }
 }
 
@@ -147,7 +166,7 @@ pub fn gradient(src: &Frame<u8>, norm: GradientNorm, s: &mut CannyScratch) {
 
 /// The largest gradient magnitude of the last [`gradient`] call.
 pub fn max_magnitude(s: &CannyScratch) -> f64 {
-    let m = s.mag.iter().copied().max().unwrap_or(0);
+    let m = s.mag.iter().copied().max().unwrap_or(0).max(i32::from(s.mag16.iter().copied().max().unwrap_or(0)));
     match s.norm {
         GradientNorm::L1 => f64::from(m),
         GradientNorm::L2 => f64::from(m).sqrt(),
@@ -166,8 +185,11 @@ pub fn percentile_high_threshold(s: &CannyScratch, not_edge_fraction: f64) -> f6
     let (w, h) = (s.width, s.height);
     let mut hist = [0u64; 64];
     for y in 0..h {
-        let row = &s.mag[(y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w];
-        for &m in row {
+        let at = (y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w;
+        let row = s.mag.get(at.clone()).map(|r| r.iter().copied().map(i64::from));
+        let row16 = s.mag16.get(at).map(|r| r.iter().copied().map(i64::from));
+        for m in row.into_iter().flatten().chain(row16.into_iter().flatten()) {
+            let m = m as i32;
             let v = match s.norm {
                 GradientNorm::L1 => f64::from(m),
                 GradientNorm::L2 => f64::from(m).sqrt(),
@@ -195,6 +217,33 @@ fn int_threshold(t: f64, norm: GradientNorm) -> i64 {
     }
 }
 
+/// Magnitude samples: `i16` for L1, `i32` for squared L2.
+trait Magnitude:
+    Copy
+    + Ord
+    + From<i16>
+    + std::ops::BitAnd<Output = Self>
+    + std::ops::BitOr<Output = Self>
+    + std::ops::BitXor<Output = Self>
+    + std::ops::Not<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    /// The low byte (0, 1 or 2 for a map value).
+    fn low_byte(self) -> u8;
+}
+impl Magnitude for i16 {
+    #[inline(always)]
+    fn low_byte(self) -> u8 {
+        self as u8
+    }
+}
+impl Magnitude for i32 {
+    #[inline(always)]
+    fn low_byte(self) -> u8 {
+        self as u8
+    }
+}
+
 /// Non-maximum suppression of one row into `map_row` (0 none, 1 weak, 2 strong).
 ///
 /// `rows` are the magnitude rows above, at and below, each `w + 2` long with
@@ -202,27 +251,42 @@ fn int_threshold(t: f64, norm: GradientNorm) -> i64 {
 /// vectorises: on noisy IR frames every comparison is a coin toss, and this
 /// form measured about 3× faster than a branchy per-pixel loop on the bench
 /// frames (`beadtrack bench`).
+///
+/// The direction test is OpenCV's `|dy|·2^15 < |dx|·tan22.5°·2^15` (and its
+/// 67.5° twin), done exactly in 16-bit lanes: with `q = ⌊|dx|·13573 / 2^15⌋`
+/// (a high-half multiply by 2·13573) and `r ≠ 0` its remainder test (the low
+/// half), the pixel is horizontal when `|dy| < q`, or `|dy| = q` and
+/// `r ≠ 0`, and vertical when `|dy| > q + 2|dx|`.
 #[inline(always)]
-fn nms_row(rows: [&[i32]; 3], dx: &[i16], dy: &[i16], (low, high): (i32, i32), symmetric: bool, map_row: &mut [u8]) {
+fn nms_row<M: Magnitude>(
+    rows: [&[M]; 3],
+    dx: &[i16],
+    dy: &[i16],
+    (low, high): (M, M),
+    symmetric: bool,
+    map_row: &mut [u8],
+) {
     let w = map_row.len();
     let (dx, dy) = (&dx[..w], &dy[..w]);
     let (p0, p1, p2) = (&rows[0][..w], &rows[0][1..w + 1], &rows[0][2..w + 2]);
     let (c0, c1, c2) = (&rows[1][..w], &rows[1][1..w + 1], &rows[1][2..w + 2]);
     let (n0, n1, n2) = (&rows[2][..w], &rows[2][1..w + 1], &rows[2][2..w + 2]);
-    // Masks are i32 (0 or -1) and selects are bit operations, so every lane
-    // does the same work; the Q15 products come from i16 operands (SSE2 has
-    // 16×16→32 multiplies but no 32-bit one).
-    let sel = |mask: i32, a: i32, b: i32| b ^ ((a ^ b) & mask);
-    let mask = |c: bool| -i32::from(c);
+    // Masks are 0 or -1 and selects are bit operations, so every lane does
+    // the same work.
+    let sel = |mask: M, a: M, b: M| b ^ ((a ^ b) & mask);
+    let mask = |c: bool| -M::from(i16::from(c));
+    let mask16 = |c: bool| -i16::from(c);
+    const TG22_X2: u32 = 2 * TG22 as u32;
     for x in 0..w {
         let m = c1[x];
         let (xs, ys) = (dx[x], dy[x]);
-        let ax = i32::from(xs.unsigned_abs() as i16);
-        let ay = i32::from(ys.unsigned_abs() as i16) << SHIFT;
-        let tg22x = ax * TG22 as i32;
-        let tg67x = tg22x + (ax << (SHIFT + 1));
-        let horizontal = mask(ay < tg22x);
-        let vertical = mask(ay > tg67x) & !horizontal;
+        let ax = xs.unsigned_abs();
+        let ay = ys.unsigned_abs() as i16;
+        let q = ((u32::from(ax) * TG22_X2) >> 16) as i16;
+        let r_nonzero = ax.wrapping_mul(TG22_X2 as u16) != 0;
+        let horizontal16 = mask16(ay < q) | (mask16(ay == q) & mask16(r_nonzero));
+        let vertical16 = mask16(ay > q + 2 * ax as i16) & !horizontal16;
+        let (horizontal, vertical) = (M::from(horizontal16), M::from(vertical16));
         let diagonal = !horizontal & !vertical;
         let same_sign = mask((xs ^ ys) >= 0);
         let diag_p = sel(same_sign, p0[x], p2[x]);
@@ -240,7 +304,7 @@ fn nms_row(rows: [&[i32]; 3], dx: &[i16], dy: &[i16], (low, high): (i32, i32), s
         };
         let weak = keep & mask(m > low);
         let strong = weak & mask(m > high);
-        map_row[x] = (-(weak + strong)) as u8;
+        map_row[x] = (weak & M::from(1)).low_byte() + (strong & M::from(1)).low_byte();
     }
 }
 
@@ -266,14 +330,17 @@ impl Nms {
 fn nms_at(s: &mut CannyScratch, y: usize, nms: Nms) {
     let (w, mw) = (s.width, s.width + 2);
     let map_row = &mut s.map[(y + 1) * mw + 1..(y + 1) * mw + 1 + w];
-    nms_row(
-        [&s.mag[y * mw..(y + 1) * mw], &s.mag[(y + 1) * mw..(y + 2) * mw], &s.mag[(y + 2) * mw..(y + 3) * mw]],
-        &s.dx[y * w..(y + 1) * w],
-        &s.dy[y * w..(y + 1) * w],
-        (nms.low, nms.high),
-        nms.symmetric,
-        map_row,
-    );
+    let (dx, dy) = (&s.dx[y * w..(y + 1) * w], &s.dy[y * w..(y + 1) * w]);
+    if s.norm == GradientNorm::L2 {
+        let m = &s.mag;
+        let rows = [&m[y * mw..(y + 1) * mw], &m[(y + 1) * mw..(y + 2) * mw], &m[(y + 2) * mw..(y + 3) * mw]];
+        nms_row(rows, dx, dy, (nms.low, nms.high), nms.symmetric, map_row);
+    } else {
+        let m = &s.mag16;
+        let rows = [&m[y * mw..(y + 1) * mw], &m[(y + 1) * mw..(y + 2) * mw], &m[(y + 2) * mw..(y + 3) * mw]];
+        let clamp = |t: i32| t.min(i32::from(i16::MAX)) as i16;
+        nms_row(rows, dx, dy, (clamp(nms.low), clamp(nms.high)), nms.symmetric, map_row);
+    }
     // Strong pixels are few: a bit mask per 32 pixels (one vector compare
     // and movemask) and its set bits, instead of a scalar scan.
     let base = (y + 1) * mw + 1;
@@ -400,11 +467,10 @@ pub fn canny_with_extremes(
     }
     let nms = Nms::new(params);
     s.stack.clear();
-    gradient_row(src, 0, s);
     for y in 0..h {
-        if y + 1 < h {
-            gradient_row(src, y + 1, s);
-        }
+        gradient_row(src, y, s);
+    }
+    for y in 0..h {
         nms_at(s, y, nms);
     }
     trace(s, dst, extremes)

@@ -22,14 +22,14 @@ pub enum MedianBorder {
     Zero,
 }
 
-#[inline]
+#[inline(always)]
 fn sort3(a: u8, b: u8, c: u8) -> (u8, u8, u8) {
     let lo = a.min(b);
     let hi = a.max(b);
     (lo.min(c), hi.min(c).max(lo), hi.max(c))
 }
 
-#[inline]
+#[inline(always)]
 fn med3(a: u8, b: u8, c: u8) -> u8 {
     a.min(b).max(a.max(b).min(c))
 }
@@ -67,7 +67,7 @@ pub fn median3(src: &Frame<u8>, border: MedianBorder, scratch: &mut MedianScratc
                 if y + 1 == h { &s.zero[..] } else { src.row(y + 1) },
             ),
         };
-        let here = src.row(y);
+        let (above, here, below) = (&above[..w], &src.row(y)[..w], &below[..w]);
         // Vectorisable: element-wise over three rows.
         {
             let (lo, mid, hi) = (&mut s.lo[1..=w], &mut s.mid[1..=w], &mut s.hi[1..=w]);
@@ -92,8 +92,8 @@ pub fn median3(src: &Frame<u8>, border: MedianBorder, scratch: &mut MedianScratc
                 }
             }
         }
-        let out = dst.row_mut(y);
-        let (lo, mid, hi) = (&s.lo[..], &s.mid[..], &s.hi[..]);
+        let out = &mut dst.row_mut(y)[..w];
+        let (lo, mid, hi) = (&s.lo[..w + 2], &s.mid[..w + 2], &s.hi[..w + 2]);
         for x in 0..w {
             let a = lo[x].max(lo[x + 1]).max(lo[x + 2]);
             let b = med3(mid[x], mid[x + 1], mid[x + 2]);
