@@ -33,7 +33,7 @@ fn main() {
     let mut totals = Vec::with_capacity(n);
     for i in 0..n {
         let t = Instant::now();
-        det.detect_into(&frames[i % frames.len()], &mut out).expect("detect");
+        measured_frame(&mut det, &frames[i % frames.len()], &mut out);
         totals.push(t.elapsed().as_secs_f64() * 1e3);
         for (s, (_, t)) in sums.iter_mut().zip(det.stage_times().named()) {
             *s += t * 1e3;
@@ -50,7 +50,13 @@ fn main() {
     println!("median total {:.4} ms, min {:.4} ms, found {}", totals[n / 2], totals[0], out.found);
 }
 
-#[allow(dead_code)]
+/// One detection; callgrind collects only inside this function
+/// (`--toggle-collect=*measured_frame*`).
+#[inline(never)]
+fn measured_frame(det: &mut Detector, frame: &AnyFrame, out: &mut BeadDetection) {
+    det.detect_into(frame, out).expect("detect");
+}
+
 fn canny_breakdown(det: &mut Detector, frame: &AnyFrame) {
     use beadtrack_vision::canny::{self, CannyParams, CannyScratch, GradientNorm, NmsTies};
     det.detect_with_stages(frame).expect("detect");

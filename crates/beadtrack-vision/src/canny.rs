@@ -244,6 +244,20 @@ impl Magnitude for i32 {
     }
 }
 
+/// The gradient's sector as masks (0 or -1): (horizontal, vertical); neither
+/// is diagonal. `ax`, `ay` are `|dx|`, `|dy|` of a 3×3 Sobel (at most 1020).
+#[inline(always)]
+fn sector(ax: u16, ay: u16) -> (i16, i16) {
+    const TG22_X2: u32 = 2 * TG22 as u32;
+    let mask16 = |c: bool| -i16::from(c);
+    let ay = ay as i16;
+    let q = ((u32::from(ax) * TG22_X2) >> 16) as i16;
+    let r_nonzero = ax.wrapping_mul(TG22_X2 as u16) != 0;
+    let horizontal = mask16(ay < q) | (mask16(ay == q) & mask16(r_nonzero));
+    let vertical = mask16(ay > q + 2 * ax as i16) & !horizontal;
+    (horizontal, vertical)
+}
+
 /// Non-maximum suppression of one row into `map_row` (0 none, 1 weak, 2 strong).
 ///
 /// `rows` are the magnitude rows above, at and below, each `w + 2` long with
@@ -275,17 +289,10 @@ fn nms_row<M: Magnitude>(
     // the same work.
     let sel = |mask: M, a: M, b: M| b ^ ((a ^ b) & mask);
     let mask = |c: bool| -M::from(i16::from(c));
-    let mask16 = |c: bool| -i16::from(c);
-    const TG22_X2: u32 = 2 * TG22 as u32;
     for x in 0..w {
         let m = c1[x];
         let (xs, ys) = (dx[x], dy[x]);
-        let ax = xs.unsigned_abs();
-        let ay = ys.unsigned_abs() as i16;
-        let q = ((u32::from(ax) * TG22_X2) >> 16) as i16;
-        let r_nonzero = ax.wrapping_mul(TG22_X2 as u16) != 0;
-        let horizontal16 = mask16(ay < q) | (mask16(ay == q) & mask16(r_nonzero));
-        let vertical16 = mask16(ay > q + 2 * ax as i16) & !horizontal16;
+        let (horizontal16, vertical16) = sector(xs.unsigned_abs(), ys.unsigned_abs());
         let (horizontal, vertical) = (M::from(horizontal16), M::from(vertical16));
         let diagonal = !horizontal & !vertical;
         let same_sign = mask((xs ^ ys) >= 0);
@@ -526,6 +533,20 @@ mod tests {
                 .collect(),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn sixteen_bit_sectors_equal_opencvs_q15_test_for_every_sobel_gradient() {
+        for ax in 0..=1020i64 {
+            for ay in 0..=1020i64 {
+                let tg22x = ax * TG22;
+                let tg67x = tg22x + (ax << 16);
+                let horizontal = (ay << 15) < tg22x;
+                let vertical = !horizontal && (ay << 15) > tg67x;
+                let (h, v) = sector(ax as u16, ay as u16);
+                assert_eq!((h != 0, v != 0), (horizontal, vertical), "|dx| {ax} |dy| {ay}");
+            }
+        }
     }
 
     #[test]
