@@ -21,12 +21,10 @@ fn main() {
         .map(|(w, h)| (w.parse().expect("width"), h.parse().expect("height")))
         .unwrap_or((320usize, 256usize));
     let n: usize = args.get(2).map(|s| s.parse().expect("frames")).unwrap_or(2000);
-    let mut cfg =
-        DetectConfig::from_toml(include_str!("../../../configs/opencv-bench.toml")).expect("bench config");
+    let mut cfg = DetectConfig::from_toml(include_str!("../../../configs/opencv-bench.toml")).expect("bench config");
     cfg.mode = mode;
     let mut det = Detector::new(cfg).expect("detector");
-    let frames: Vec<AnyFrame> =
-        (0..8).map(|i| AnyFrame::U16(beadtrack_sim::synthetic::bench_frame(w, h, i))).collect();
+    let frames: Vec<AnyFrame> = (0..8).map(|i| AnyFrame::U16(beadtrack_sim::synthetic::bench_frame(w, h, i))).collect();
     let mut out: BeadDetection = det.detect(&frames[0]).expect("detect");
     det.set_timing(true);
     let mut sums = [0.0f64; 11];

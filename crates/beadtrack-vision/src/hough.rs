@@ -18,7 +18,9 @@ use serde::{Deserialize, Serialize};
 /// The accumulator and its axes.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct HoughAccumulator {
-    /// Votes, row-major by ρ: `votes[rho_index * theta.len() + theta_index]`.
+    /// Votes, one run of ρ per θ: `votes[theta_index * rho.len() + rho_index]`.
+    /// (θ-major: a pixel's votes for neighbouring pixels land in the same
+    /// cache lines, and `houghpeaks` scans a θ column as one slice.)
     pub votes: Vec<u32>,
     /// θ of each column, degrees.
     pub theta_deg: Vec<f64>,
@@ -29,7 +31,7 @@ pub struct HoughAccumulator {
 impl HoughAccumulator {
     /// Votes in cell (ρ index, θ index).
     pub fn at(&self, r: usize, t: usize) -> u32 {
-        self.votes[r * self.theta_deg.len() + t]
+        self.votes[t * self.rho.len() + r]
     }
     /// `houghlines` membership: ρ index of a point, `round((x cosd θ + y sind θ − ρ₀) · slope)`,
     /// halves away from zero.
@@ -65,51 +67,104 @@ pub fn theta_axis(theta_resolution_deg: f64) -> Vec<f64> {
     out
 }
 
+/// Reusable memory of the Hough stages, so that a frame loop allocates
+/// nothing once its buffers have grown to the largest frame.
+#[derive(Debug, Clone, Default)]
+pub struct HoughScratch {
+    /// (sin φ, cos φ) per θ, with the axes they were made for.
+    cs: Vec<(f64, f64)>,
+    axes_key: (usize, usize, u64, u64),
+    /// `cos φ · y` of the current row, per θ.
+    row_term: Vec<f64>,
+    /// ρ bin per θ of the current pixel.
+    bins: Vec<i32>,
+    /// The accumulator being suppressed by `houghpeaks`.
+    suppressed: Vec<u32>,
+    /// (largest votes, first ρ index holding them) per θ column.
+    column_max: Vec<(u32, usize)>,
+    pixels: Vec<(f64, f64)>,
+    on_line: Vec<(f64, f64)>,
+}
+
 /// MATLAB `hough(BW)` over the set pixels of `mask`.
 pub fn hough(mask: &Frame<u8>, theta_resolution_deg: f64, rho_resolution_px: f64) -> HoughAccumulator {
+    let mut acc = HoughAccumulator::default();
+    hough_into(mask, theta_resolution_deg, rho_resolution_px, &mut acc, &mut HoughScratch::default());
+    acc
+}
+
+/// [`hough`] into a reused accumulator. The axes are rebuilt only when the
+/// size or the resolutions change.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+pub fn hough_into(
+    mask: &Frame<u8>,
+    theta_resolution_deg: f64,
+    rho_resolution_px: f64,
+    acc: &mut HoughAccumulator,
+    scratch: &mut HoughScratch,
+) {
     let (w, h) = (mask.width(), mask.height());
-    let d = (((w.max(1) - 1) as f64).powi(2) + ((h.max(1) - 1) as f64).powi(2)).sqrt();
-    let q = (d / rho_resolution_px).ceil() as usize;
-    let nrho = 2 * q + 1;
-    let rho: Vec<f64> = (0..nrho)
-        .map(|i| {
+    let key = (w, h, theta_resolution_deg.to_bits(), rho_resolution_px.to_bits());
+    if scratch.axes_key != key || acc.theta_deg.is_empty() || scratch.cs.len() != acc.theta_deg.len() {
+        let d = (((w.max(1) - 1) as f64).powi(2) + ((h.max(1) - 1) as f64).powi(2)).sqrt();
+        let q = (d / rho_resolution_px).ceil() as usize;
+        let nrho = 2 * q + 1;
+        acc.rho.clear();
+        acc.rho.extend((0..nrho).map(|i| {
             if nrho > 1 {
                 -(q as f64) * rho_resolution_px + 2.0 * q as f64 * rho_resolution_px * i as f64 / (nrho - 1) as f64
             } else {
                 0.0
             }
-        })
-        .collect();
-    let theta_deg = theta_axis(theta_resolution_deg);
-    let nt = theta_deg.len();
-    let mut acc = HoughAccumulator { votes: vec![0; nrho * nt], theta_deg, rho };
-    // The vote rule of Octave's `hough` (the MATLAB oracle we test against):
-    // φ = (90 − θ)·π/180, ρ = cos φ·y + sin φ·x, bin = floor((ρ − ρ₀)·slope + 0.5).
-    // These particular roundings decide ties such as y/2 at θ = 30°.
-    let cs: Vec<(f64, f64)> = acc
-        .theta_deg
-        .iter()
-        .map(|t| {
+        }));
+        acc.theta_deg = theta_axis(theta_resolution_deg);
+        // The vote rule of Octave's `hough` (the MATLAB oracle we test against):
+        // φ = (90 − θ)·π/180, ρ = cos φ·y + sin φ·x, bin = floor((ρ − ρ₀)·slope + 0.5).
+        // These particular roundings decide ties such as y/2 at θ = 30°.
+        scratch.cs.clear();
+        scratch.cs.extend(acc.theta_deg.iter().map(|t| {
             let phi = (90.0 - t) * std::f64::consts::PI / 180.0;
             (phi.sin(), phi.cos())
-        })
-        .collect();
+        }));
+        scratch.axes_key = key;
+    }
+    let (nrho, nt) = (acc.rho.len(), acc.theta_deg.len());
+    acc.votes.clear();
+    acc.votes.resize(nrho * nt, 0);
     let (rho0, slope) = (acc.rho[0], acc.slope());
+    scratch.row_term.resize(nt, 0.0);
+    scratch.bins.resize(nt, 0);
+    let (cs, row_term, bins) = (&scratch.cs[..nt], &mut scratch.row_term[..nt], &mut scratch.bins[..nt]);
     for y in 0..h {
-        for (x, &v) in mask.row(y).iter().enumerate() {
+        let row = mask.row(y);
+        if crate::hull::first_set(row).is_none() {
+            continue;
+        }
+        let yf = y as f64;
+        for (r, &(_, cy)) in row_term.iter_mut().zip(cs) {
+            *r = cy * yf;
+        }
+        for (x, &v) in row.iter().enumerate() {
             if v == 0 {
                 continue;
             }
-            let (xf, yf) = (x as f64, y as f64);
-            for (t, &(sx, cy)) in cs.iter().enumerate() {
-                let r = ((cy * yf + sx * xf - rho0) * slope + 0.5).floor() as isize;
-                if (0..nrho as isize).contains(&r) {
-                    acc.votes[r as usize * nt + t] += 1;
+            let xf = x as f64;
+            // The same operations in the same order as `(cy·y + sx·x − ρ₀)·slope + 0.5`,
+            // θ by θ in vector lanes (no fused multiply-add: Rust never contracts).
+            // The floored value is a whole number of magnitude below 2^31;
+            // adding 1.5·2^52 puts it in the low mantissa bits, a cast that
+            // vectorises where `as i32` (saturating, NaN-checked) does not.
+            const MAGIC: f64 = 6_755_399_441_055_744.0;
+            for ((b, &r), &(sx, _)) in bins.iter_mut().zip(row_term.iter()).zip(cs) {
+                *b = (((r + sx * xf - rho0) * slope + 0.5).floor() + MAGIC).to_bits() as i32;
+            }
+            for (t, &b) in bins.iter().enumerate() {
+                if let Some(cell) = usize::try_from(b).ok().filter(|&b| b < nrho) {
+                    acc.votes[t * nrho + cell] += 1;
                 }
             }
         }
     }
-    acc
 }
 
 /// MATLAB's default `NHoodSize`: the smallest odd size ≥ size(H)/50.
@@ -132,29 +187,60 @@ pub struct HoughPeak {
 
 /// MATLAB `houghpeaks(H, num_peaks, 'Threshold', threshold, 'NHoodSize', nhood)`.
 pub fn hough_peaks(acc: &HoughAccumulator, num_peaks: usize, threshold: f64, nhood: [usize; 2]) -> Vec<HoughPeak> {
-    let (nr, nt) = (acc.rho.len(), acc.theta_deg.len());
-    let mut h = acc.votes.clone();
     let mut peaks = Vec::new();
+    hough_peaks_into(acc, num_peaks, threshold, nhood, &mut HoughScratch::default(), &mut peaks);
+    peaks
+}
+
+/// First largest cell of θ column `t`: (votes, ρ index).
+fn column_max(h: &[u32], nr: usize, t: usize) -> (u32, usize) {
+    let column = &h[t * nr..(t + 1) * nr];
+    let max = column.iter().copied().max().unwrap_or(0);
+    (max, column.iter().position(|&v| v == max).unwrap_or(0))
+}
+
+/// [`hough_peaks`] into `peaks`, with reused memory.
+///
+/// MATLAB takes the first maximum of the whole accumulator in column-major
+/// order for every peak. The same cell is the first column (lowest θ index)
+/// whose maximum is largest, at that column's first maximum; so each
+/// column's maximum is kept, and only the columns a suppression touched are
+/// scanned again (measured: 43 % of a straight-mode frame went into the
+/// full rescans).
+pub fn hough_peaks_into(
+    acc: &HoughAccumulator,
+    num_peaks: usize,
+    threshold: f64,
+    nhood: [usize; 2],
+    scratch: &mut HoughScratch,
+    peaks: &mut Vec<HoughPeak>,
+) {
+    peaks.clear();
+    let (nr, nt) = (acc.rho.len(), acc.theta_deg.len());
+    if nr == 0 || nt == 0 || acc.votes.len() != nr * nt {
+        return;
+    }
+    let h = &mut scratch.suppressed;
+    h.clear();
+    h.extend_from_slice(&acc.votes);
+    let cols = &mut scratch.column_max;
+    cols.clear();
+    cols.extend((0..nt).map(|t| column_max(h, nr, t)));
     let (hr, ht) = ((nhood[0] / 2) as isize, (nhood[1] / 2) as isize);
     while peaks.len() < num_peaks {
-        // First maximum in column-major (θ-major) order.
-        let mut best = (0u32, 0usize, 0usize);
-        let mut found = false;
-        for t in 0..nt {
-            for r in 0..nr {
-                let v = h[r * nt + t];
-                if !found || v > best.0 {
-                    best = (v, r, t);
-                    found = true;
-                }
+        let mut best = (cols[0].0, cols[0].1, 0usize);
+        for (t, &(v, r)) in cols.iter().enumerate().skip(1) {
+            if v > best.0 {
+                best = (v, r, t);
             }
         }
-        if !found || f64::from(best.0) < threshold || best.0 == 0 {
+        if f64::from(best.0) < threshold || best.0 == 0 {
             break;
         }
         let (p, q) = (best.1 as isize, best.2 as isize);
         peaks.push(HoughPeak { rho_index: best.1, theta_index: best.2 });
         for dq in -ht..=ht {
+            let mut touched = None;
             for dp in -hr..=hr {
                 let (mut rr, mut tt) = (p + dp, q + dq);
                 if rr < 0 || rr >= nr as isize {
@@ -168,12 +254,15 @@ pub fn hough_peaks(acc: &HoughAccumulator, num_peaks: usize, threshold: f64, nho
                     rr = nr as isize - 1 - rr;
                 }
                 if (0..nt as isize).contains(&tt) && (0..nr as isize).contains(&rr) {
-                    h[rr as usize * nt + tt as usize] = 0;
+                    h[tt as usize * nr + rr as usize] = 0;
+                    touched = Some(tt as usize);
                 }
+            }
+            if let Some(t) = touched {
+                cols[t] = column_max(h, nr, t);
             }
         }
     }
-    peaks
 }
 
 /// A line segment found by [`hough_lines`].
@@ -220,7 +309,25 @@ pub fn hough_lines_ordered(
     min_length: f64,
     order: HoughPixelOrder,
 ) -> Vec<HoughLine> {
-    let mut pixels: Vec<(f64, f64)> = Vec::new();
+    let mut lines = Vec::new();
+    let mut scratch = HoughScratch::default();
+    hough_lines_into(mask, acc, peaks, (fill_gap, min_length), order, &mut scratch, &mut lines);
+    lines
+}
+
+/// [`hough_lines_ordered`] into `lines`, with reused memory.
+pub fn hough_lines_into(
+    mask: &Frame<u8>,
+    acc: &HoughAccumulator,
+    peaks: &[HoughPeak],
+    (fill_gap, min_length): (f64, f64),
+    order: HoughPixelOrder,
+    scratch: &mut HoughScratch,
+    lines: &mut Vec<HoughLine>,
+) {
+    lines.clear();
+    let pixels = &mut scratch.pixels;
+    pixels.clear();
     for y in 0..mask.height() {
         for (x, &v) in mask.row(y).iter().enumerate() {
             if v != 0 {
@@ -228,8 +335,7 @@ pub fn hough_lines_ordered(
             }
         }
     }
-    let mut lines = Vec::new();
-    let mut on_line: Vec<(f64, f64)> = Vec::new();
+    let on_line = &mut scratch.on_line;
     for peak in peaks {
         let theta = acc.theta_deg[peak.theta_index];
         let cs = (cosd(theta), sind(theta));
@@ -247,10 +353,12 @@ pub fn hough_lines_ordered(
             HoughPixelOrder::Matlab => row_span > col_span,
             HoughPixelOrder::Octave => col_span > row_span,
         };
+        // Pixels are distinct, so an unstable sort (in place, no buffer)
+        // gives the stable order.
         if by_row {
-            on_line.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)));
+            on_line.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.total_cmp(&b.0)));
         } else {
-            on_line.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+            on_line.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
         }
         let gap_sq = fill_gap * fill_gap;
         let min_sq = min_length * min_length;
@@ -275,7 +383,6 @@ pub fn hough_lines_ordered(
             }
         }
     }
-    lines
 }
 
 #[cfg(test)]
@@ -288,6 +395,64 @@ mod tests {
             m.as_mut_slice()[y * w + x] = 255;
         }
         m
+    }
+
+    /// `houghpeaks` as MATLAB states it: rescan the whole accumulator, in
+    /// column-major order, for every peak.
+    fn peaks_by_full_rescan(
+        acc: &HoughAccumulator,
+        num_peaks: usize,
+        threshold: f64,
+        nhood: [usize; 2],
+    ) -> Vec<HoughPeak> {
+        let (nr, nt) = (acc.rho.len(), acc.theta_deg.len());
+        let mut h: Vec<Vec<u32>> = (0..nr).map(|r| (0..nt).map(|t| acc.at(r, t)).collect()).collect();
+        let (hr, ht) = ((nhood[0] / 2) as isize, (nhood[1] / 2) as isize);
+        let mut peaks = Vec::new();
+        while peaks.len() < num_peaks {
+            let mut best: Option<(u32, usize, usize)> = None;
+            for t in 0..nt {
+                for (r, row) in h.iter().enumerate() {
+                    if best.is_none_or(|b| row[t] > b.0) {
+                        best = Some((row[t], r, t));
+                    }
+                }
+            }
+            let Some((v, p, q)) = best else { break };
+            if f64::from(v) < threshold || v == 0 {
+                break;
+            }
+            peaks.push(HoughPeak { rho_index: p, theta_index: q });
+            for dq in -ht..=ht {
+                for dp in -hr..=hr {
+                    let (mut rr, mut tt) = (p as isize + dp, q as isize + dq);
+                    if rr < 0 || rr >= nr as isize {
+                        continue;
+                    }
+                    if tt < 0 || tt >= nt as isize {
+                        tt = tt.rem_euclid(nt as isize);
+                        rr = nr as isize - 1 - rr;
+                    }
+                    h[rr as usize][tt as usize] = 0;
+                }
+            }
+        }
+        peaks
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn peaks_from_column_maxima_equal_the_full_rescan(
+            pts in proptest::collection::vec((0usize..40, 0usize..30), 1..120),
+            num_peaks in 1usize..12,
+            frac in 0.0f64..1.0,
+            nhood in proptest::sample::select(vec![[1usize, 1usize], [3, 3], [5, 7], [9, 3]]),
+        ) {
+            let m = draw(40, 30, pts);
+            let acc = hough(&m, 3.0, 1.0);
+            let threshold = frac * f64::from(*acc.votes.iter().max().unwrap());
+            proptest::prop_assert_eq!(hough_peaks(&acc, num_peaks, threshold, nhood), peaks_by_full_rescan(&acc, num_peaks, threshold, nhood));
+        }
     }
 
     #[test]

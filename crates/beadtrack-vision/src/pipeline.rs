@@ -87,6 +87,11 @@ struct Workspace {
     morph_tmp: Frame<u8>,
     canny: CannyScratch,
     points: Vec<Point2>,
+    hough_acc: hough::HoughAccumulator,
+    hough: hough::HoughScratch,
+    peaks: Vec<hough::HoughPeak>,
+    lines: Vec<hough::HoughLine>,
+    ends: Vec<Point2>,
     hist: [u32; 256],
     flat: Frame<u8>,
     integral: Vec<u32>,
@@ -102,11 +107,23 @@ impl Default for Workspace {
             morph_tmp: Frame::default(),
             canny: CannyScratch::default(),
             points: Vec::new(),
+            hough_acc: hough::HoughAccumulator::default(),
+            hough: hough::HoughScratch::default(),
+            peaks: Vec::new(),
+            lines: Vec::new(),
+            ends: Vec::new(),
             hist: [0; 256],
             flat: Frame::default(),
             integral: Vec::new(),
         }
     }
+}
+
+/// The output vectors of a previous detection, refilled instead of allocated.
+#[derive(Debug, Default)]
+struct Reused {
+    hull: Vec<Point2>,
+    lines: Vec<[Point2; 2]>,
 }
 
 /// Bead detector: a validated configuration and the buffers it reuses.
@@ -224,7 +241,7 @@ impl Detector {
 
     /// Detects the bead in a frame of any sample type.
     pub fn detect(&mut self, frame: &AnyFrame) -> Result<BeadDetection, DetectError> {
-        self.detect_any(frame, false, Vec::new())
+        self.detect_any(frame, false, Reused::default())
     }
 
     /// [`Detector::detect`] into `out`, reusing the capacity of its hull:
@@ -232,8 +249,8 @@ impl Detector {
     /// (`tests/alloc.rs` counts). On an error `out` reads as no bead
     /// (`found` false, no hull, no rectangle), so a stale result cannot pass.
     pub fn detect_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
-        let hull = std::mem::take(&mut out.hull);
-        match self.detect_any(frame, false, hull) {
+        let reused = Reused { hull: std::mem::take(&mut out.hull), lines: std::mem::take(&mut out.lines) };
+        match self.detect_any(frame, false, reused) {
             Ok(d) => {
                 *out = d;
                 Ok(())
@@ -249,44 +266,39 @@ impl Detector {
 
     /// Detects and keeps every stage image (see [`Detector::stage_images`]).
     pub fn detect_with_stages(&mut self, frame: &AnyFrame) -> Result<BeadDetection, DetectError> {
-        self.detect_any(frame, true, Vec::new())
+        self.detect_any(frame, true, Reused::default())
     }
 
     /// Detects the bead in a 16-bit frame.
     pub fn detect_u16(&mut self, frame: &Frame<u16>) -> Result<BeadDetection, DetectError> {
-        self.run(frame, false, Vec::new())
+        self.run(frame, false, Reused::default())
     }
 
     /// Detects the bead in an 8-bit frame.
     pub fn detect_u8(&mut self, frame: &Frame<u8>) -> Result<BeadDetection, DetectError> {
-        self.run(frame, false, Vec::new())
+        self.run(frame, false, Reused::default())
     }
 
-    fn detect_any(
-        &mut self,
-        frame: &AnyFrame,
-        stages: bool,
-        hull_buf: Vec<Point2>,
-    ) -> Result<BeadDetection, DetectError> {
+    fn detect_any(&mut self, frame: &AnyFrame, stages: bool, reused: Reused) -> Result<BeadDetection, DetectError> {
         match frame {
-            AnyFrame::U8(f) => self.run(f, stages, hull_buf),
-            AnyFrame::U16(f) => self.run(f, stages, hull_buf),
-            AnyFrame::F32(f) => self.run(f, stages, hull_buf),
-            AnyFrame::F64(f) => self.run(f, stages, hull_buf),
+            AnyFrame::U8(f) => self.run(f, stages, reused),
+            AnyFrame::U16(f) => self.run(f, stages, reused),
+            AnyFrame::F32(f) => self.run(f, stages, reused),
+            AnyFrame::F64(f) => self.run(f, stages, reused),
         }
     }
 
-    /// `hull_buf` is the buffer the detection's hull is written into.
+    /// `reused` holds the buffers the detection's hull and lines are written into.
     fn run<T: Stretchable>(
         &mut self,
         frame: &Frame<T>,
         stages: bool,
-        hull_buf: Vec<Point2>,
+        reused: Reused,
     ) -> Result<BeadDetection, DetectError> {
         let mut clock = Clock::new(self.timing);
         let t0 = clock.last;
         let mut times = StageTimes::default();
-        let result = self.run_inner(frame, stages, &mut clock, &mut times, hull_buf);
+        let result = self.run_inner(frame, stages, &mut clock, &mut times, reused);
         if let Some(t0) = t0 {
             times.total_s = t0.elapsed().as_secs_f64();
         }
@@ -300,7 +312,7 @@ impl Detector {
         stages: bool,
         clock: &mut Clock,
         times: &mut StageTimes,
-        mut hull_buf: Vec<Point2>,
+        reused: Reused,
     ) -> Result<BeadDetection, DetectError> {
         let cfg = &self.cfg;
         let ws = &mut self.ws;
@@ -335,8 +347,11 @@ impl Detector {
         let mode = cfg.mode;
         let source = cfg.canny_source();
         let mut det = BeadDetection::not_found(mode, roi, NoBeadReason::ConstantFrame);
+        let Reused { hull: mut hull_buf, lines: mut lines_buf } = reused;
         hull_buf.clear();
+        lines_buf.clear();
         det.hull = hull_buf;
+        det.lines = lines_buf;
         det.stretch_low = lim.low;
         det.stretch_high = lim.high;
         det.otsu_level = o.level;
@@ -442,19 +457,25 @@ impl Detector {
             }
             DetectionMode::Straight => {
                 let hc = &cfg.hough;
-                let acc = hough::hough(&ws.images.edges, hc.theta_resolution_deg, hc.rho_resolution_px);
+                let acc = &mut ws.hough_acc;
+                hough::hough_into(&ws.images.edges, hc.theta_resolution_deg, hc.rho_resolution_px, acc, &mut ws.hough);
                 let max = acc.votes.iter().copied().max().unwrap_or(0);
-                let nhood = if hc.nhood.len() == 2 { [hc.nhood[0], hc.nhood[1]] } else { hough::default_nhood(&acc) };
-                let peaks = hough::hough_peaks(&acc, hc.num_peaks, hc.threshold_fraction * f64::from(max), nhood);
-                let lines = hough::hough_lines(&ws.images.edges, &acc, &peaks, hc.fill_gap_px, hc.min_length_px);
-                det.lines = lines.iter().map(|l| [l.point1, l.point2]).collect();
+                let nhood = if hc.nhood.len() == 2 { [hc.nhood[0], hc.nhood[1]] } else { hough::default_nhood(acc) };
+                let threshold = hc.threshold_fraction * f64::from(max);
+                hough::hough_peaks_into(acc, hc.num_peaks, threshold, nhood, &mut ws.hough, &mut ws.peaks);
+                let lines = &mut ws.lines;
+                let gap_length = (hc.fill_gap_px, hc.min_length_px);
+                let order = hough::HoughPixelOrder::Matlab;
+                hough::hough_lines_into(&ws.images.edges, acc, &ws.peaks, gap_length, order, &mut ws.hough, lines);
+                det.lines.extend(lines.iter().map(|l| [l.point1, l.point2]));
                 times.hough_s = clock.lap();
                 if lines.is_empty() {
                     det.no_bead = Some(NoBeadReason::NoLines);
                     return Ok(det);
                 }
-                let ends: Vec<Point2> = lines.iter().flat_map(|l| [l.point1, l.point2]).collect();
-                let c = rect::axis_aligned_rect(&ends);
+                ws.ends.clear();
+                ws.ends.extend(lines.iter().flat_map(|l| [l.point1, l.point2]));
+                let c = rect::axis_aligned_rect(&ws.ends);
                 times.rect_s = clock.lap();
                 c
             }
