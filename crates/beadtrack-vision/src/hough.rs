@@ -35,6 +35,7 @@ impl HoughAccumulator {
     }
     /// `houghlines` membership: ρ index of a point, `round((x cosd θ + y sind θ − ρ₀) · slope)`,
     /// halves away from zero.
+    #[inline(always)]
     fn rho_bin(&self, x: f64, y: f64, cos_sin: (f64, f64)) -> isize {
         (self.slope() * (x * cos_sin.0 + y * cos_sin.1 - self.rho[0])).round() as isize
     }
@@ -316,6 +317,7 @@ pub fn hough_lines_ordered(
 }
 
 /// [`hough_lines_ordered`] into `lines`, with reused memory.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 pub fn hough_lines_into(
     mask: &Frame<u8>,
     acc: &HoughAccumulator,

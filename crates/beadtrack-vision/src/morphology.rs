@@ -75,62 +75,92 @@ pub struct MorphScratch {
     stack: Vec<u32>,
 }
 
-#[inline]
+#[inline(always)]
 fn combine(dilate: bool, a: u8, b: u8) -> u8 {
     if dilate { a.max(b) } else { a.min(b) }
 }
 
-fn pass_rows(src: &Frame<u8>, k: usize, anchor: AnchorConvention, dilate: bool, dst: &mut Frame<u8>) {
+/// `d[i] = combine(d[i], s[i])` over two equal-length slices.
+#[inline(always)]
+fn combine_into<const DILATE: bool>(d: &mut [u8], s: &[u8]) {
+    for (dv, &sv) in d.iter_mut().zip(s) {
+        *dv = combine(DILATE, *dv, sv);
+    }
+}
+
+/// The horizontal pass. Each offset is one pass over the whole frame as a
+/// flat slice (rows of a few hundred pixels are too short for wide vectors
+/// to pay); the few pixels per row whose window crossed into the next or
+/// previous row are then recomputed from their own row.
+#[inline(always)]
+fn pass_rows<const DILATE: bool>(src: &Frame<u8>, k: usize, anchor: AnchorConvention, dst: &mut Frame<u8>) {
     let (w, h) = (src.width(), src.height());
     dst.reshape(w, h);
     dst.as_mut_slice().copy_from_slice(src.as_slice());
-    let (lo, hi) = offsets(k, anchor, dilate);
+    let (lo, hi) = offsets(k, anchor, DILATE);
+    let (s, d) = (src.as_slice(), dst.as_mut_slice());
+    let n = s.len();
+    for o in lo..=hi {
+        let a = o.unsigned_abs();
+        if o == 0 || a >= n {
+            continue;
+        }
+        if o > 0 {
+            combine_into::<DILATE>(&mut d[..n - a], &s[a..]);
+        } else {
+            combine_into::<DILATE>(&mut d[a..], &s[..n - a]);
+        }
+    }
+    // Border pixels: the window clipped to the row.
+    let (left, right) = (lo.unsigned_abs().min(w), hi.max(0) as usize);
     for y in 0..h {
-        let s = src.row(y);
-        let d = dst.row_mut(y);
-        for o in lo..=hi {
-            if o == 0 || o.unsigned_abs() >= w {
-                continue;
-            }
-            let n = w - o.unsigned_abs();
-            if o > 0 {
-                let o = o as usize;
-                for (dv, &sv) in d[..n].iter_mut().zip(&s[o..]) {
-                    *dv = combine(dilate, *dv, sv);
-                }
-            } else {
-                let o = o.unsigned_abs();
-                for (dv, &sv) in d[o..].iter_mut().zip(&s[..n]) {
-                    *dv = combine(dilate, *dv, sv);
-                }
-            }
+        let row = &s[y * w..(y + 1) * w];
+        let out = &mut d[y * w..(y + 1) * w];
+        let fix = |x: usize| {
+            let from = x.saturating_sub(lo.unsigned_abs());
+            let to = (x + hi.max(0) as usize).min(w - 1);
+            let start = if DILATE { 0 } else { 255 };
+            row[from..=to].iter().fold(start, |m, &v| combine(DILATE, m, v))
+        };
+        for x in (0..left.min(w)).chain(w.saturating_sub(right)..w) {
+            out[x] = fix(x);
         }
     }
 }
 
-fn pass_cols(src: &Frame<u8>, k: usize, anchor: AnchorConvention, dilate: bool, dst: &mut Frame<u8>) {
+/// The vertical pass: each offset is one flat pass over the rows it reaches.
+#[inline(always)]
+fn pass_cols<const DILATE: bool>(src: &Frame<u8>, k: usize, anchor: AnchorConvention, dst: &mut Frame<u8>) {
     let (w, h) = (src.width(), src.height());
     dst.reshape(w, h);
     dst.as_mut_slice().copy_from_slice(src.as_slice());
-    let (lo, hi) = offsets(k, anchor, dilate);
-    for y in 0..h {
-        for o in lo..=hi {
-            let sy = y as isize + o;
-            if o == 0 || sy < 0 || sy >= h as isize {
-                continue;
-            }
-            let s = &src.as_slice()[sy as usize * w..(sy as usize + 1) * w];
-            let d = &mut dst.as_mut_slice()[y * w..(y + 1) * w];
-            for (dv, &sv) in d.iter_mut().zip(s) {
-                *dv = combine(dilate, *dv, sv);
-            }
+    let (lo, hi) = offsets(k, anchor, DILATE);
+    let (s, d) = (src.as_slice(), dst.as_mut_slice());
+    for o in lo..=hi {
+        let a = o.unsigned_abs();
+        if o == 0 || a >= h {
+            continue;
+        }
+        let rows = (h - a) * w;
+        if o > 0 {
+            combine_into::<DILATE>(&mut d[..rows], &s[a * w..]);
+        } else {
+            combine_into::<DILATE>(&mut d[a * w..], &s[..rows]);
         }
     }
 }
 
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 fn dilate_or_erode(src: &Frame<u8>, se: RectElement, dilate: bool, scratch: &mut MorphScratch, dst: &mut Frame<u8>) {
-    pass_rows(src, se.width, se.anchor, dilate, &mut scratch.tmp);
-    pass_cols(&scratch.tmp, se.height, se.anchor, dilate, dst);
+    // Monomorphised per operation, so that the inner loops are a plain
+    // max or min, which vectorises.
+    if dilate {
+        pass_rows::<true>(src, se.width, se.anchor, &mut scratch.tmp);
+        pass_cols::<true>(&scratch.tmp, se.height, se.anchor, dst);
+    } else {
+        pass_rows::<false>(src, se.width, se.anchor, &mut scratch.tmp);
+        pass_cols::<false>(&scratch.tmp, se.height, se.anchor, dst);
+    }
 }
 
 /// Applies one operation with a rectangular element; `dst` is resized.
