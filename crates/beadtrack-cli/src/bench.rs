@@ -86,13 +86,27 @@ pub struct BenchArgs {
     /// 0 to skip.
     #[arg(long, default_value_t = 1250)]
     link_cycles: u64,
+    /// Seeds per built-in scenario for the closed-loop evaluation timing
+    /// (every scenario, both trackers, on all cores); 0 to skip.
+    #[arg(long, default_value_t = 10)]
+    eval_seeds: u64,
+    /// Skip the peak-memory probe (a child process detecting at 1280x1024).
+    #[arg(long)]
+    no_memory: bool,
+    /// Internal: run as the memory probe at WxH and print its peak RSS.
+    #[arg(long, hide = true, value_name = "WxH")]
+    memory_probe: Option<String>,
+    /// Internal: run N frames of a case (general-WxH, straight-WxH or
+    /// track-SCENARIO) through a marked function, for callgrind
+    /// (scripts/callgrind_check.sh) to count instructions per frame.
+    #[arg(long, hide = true, value_name = "CASE")]
+    callgrind_case: Option<String>,
 }
 
-/// Robot-link timing (issue #7): a link against its controller emulator for
-/// `cycles` cycles on loopback, while another thread runs detection flat out
-/// (the load a tracker puts on the machine) and the main thread commands
-/// small moves as a tracker would. Reports packet-to-reply and
-/// command-to-reply latencies.
+/// Robot-link timing (issues #7, #9): a link against its controller
+/// emulator for `cycles` cycles on loopback, while closed-loop evaluation
+/// runs load both cores and the main thread commands small moves as a
+/// tracker would. Reports packet-to-reply and command-to-reply latencies.
 fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
     use beadtrack_core::{Move, RobotLink};
     use beadtrack_robot::emulator::{self, EgmController, EmulatorConfig, RobotProgram};
@@ -139,15 +153,26 @@ fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
             r
         })
     };
-    let frames = std::sync::Arc::new(AtomicU64::new(0));
+    // The load: closed-loop evaluation runs (every built-in scenario, both
+    // trackers) on all cores, again and again until the emulator is done.
+    let runs_done = std::sync::Arc::new(AtomicU64::new(0));
     let load = {
-        let (stop, frames) = (stop.clone(), frames.clone());
+        let (stop, runs_done) = (stop.clone(), runs_done.clone());
         std::thread::spawn(move || -> Result<()> {
-            let mut det = Detector::new(DetectConfig::from_toml(OPENCV_BENCH_TOML)?)?;
-            let frame = beadtrack_core::AnyFrame::U16(beadtrack_sim::synthetic::bench_frame(320, 256, 0));
+            let cfg = crate::track::JobConfig::load(None)?;
+            let scenarios: Vec<beadtrack_sim::Scenario> = beadtrack_sim::library::BUILT_IN
+                .iter()
+                .map(|(n, _)| beadtrack_sim::library::get(n))
+                .collect::<Result<_, _>>()?;
+            let jobs: Vec<(usize, u64, crate::track::TrackerArg)> = (0..scenarios.len())
+                .flat_map(|i| {
+                    [crate::track::TrackerArg::Thesis, crate::track::TrackerArg::Beadtrack].map(move |k| (i, 0, k))
+                })
+                .collect();
             while !stop.load(Ordering::Relaxed) {
-                det.detect(&frame)?;
-                frames.fetch_add(1, Ordering::Relaxed);
+                crate::track::run_closed_loops(&scenarios, &cfg, &jobs, &stop, || {
+                    runs_done.fetch_add(1, Ordering::Relaxed);
+                })?;
             }
             Ok(())
         })
@@ -178,7 +203,9 @@ fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
         "commands": commands,
         "packet_to_reply_us": stats.latency,
         "command_to_reply_us": stats.command_to_reply,
-        "load_detections_per_s": frames.load(Ordering::Relaxed) as f64 / secs,
+        "load": "closed-loop eval runs on all cores",
+        "load_runs_per_s": runs_done.load(Ordering::Relaxed) as f64 / secs,
+        "realtime": stats.realtime,
     }))
 }
 
@@ -264,6 +291,139 @@ fn time_render(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>> 
         }));
     }
     Ok(out)
+}
+
+/// Peak resident memory of this process (Linux `VmHWM`), in MiB.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb: f64 =
+        status.lines().find_map(|l| l.strip_prefix("VmHWM:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// The memory probe's own work: both modes on a WxH frame, then its peak RSS
+/// as JSON on stdout.
+fn memory_probe(size: &str) -> Result<ExitCode> {
+    let (w, h) = parse_size(size)?;
+    let frame = AnyFrame::U16(beadtrack_sim::synthetic::bench_frame(w, h, 0));
+    let before = peak_rss_mib();
+    let mut found = 0;
+    for mode in [DetectionMode::General, DetectionMode::Straight] {
+        let mut cfg = DetectConfig::from_toml(OPENCV_BENCH_TOML)?;
+        cfg.mode = mode;
+        let mut det = Detector::new(cfg)?;
+        let mut out = det.detect(&frame)?;
+        for _ in 0..20 {
+            det.detect_into(&frame, &mut out)?;
+        }
+        found += usize::from(out.found);
+    }
+    println!(
+        "{}",
+        json!({ "width": w, "height": h, "peak_rss_mib": peak_rss_mib(), "rss_before_frames_mib": before, "found": found })
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs the memory probe as a child process, so that its peak RSS is that of
+/// detection alone (plus the program itself), not of the whole bench.
+fn measure_memory(size: &str) -> Result<Value> {
+    let exe = std::env::current_exe().context("cannot find the beadtrack executable")?;
+    let out =
+        Command::new(exe).args(["bench", "--memory-probe", size]).output().context("cannot run the memory probe")?;
+    if !out.status.success() {
+        bail!("memory probe failed: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    Ok(serde_json::from_slice(&out.stdout)?)
+}
+
+/// One frame of a callgrind case; collection is switched on only inside
+/// this function (`--toggle-collect=*callgrind_frame*`).
+#[inline(never)]
+fn callgrind_frame(det: &mut Detector, frame: &AnyFrame, out: &mut beadtrack_core::BeadDetection) -> Result<()> {
+    det.detect_into(frame, out)?;
+    Ok(())
+}
+
+/// One tracker step (detection and decision) of the `track-` case.
+#[inline(never)]
+fn callgrind_step(
+    det: &mut Detector,
+    tracker: &mut dyn beadtrack_track::Tracker,
+    frame: &AnyFrame,
+    pose: beadtrack_core::Pose,
+) -> Result<()> {
+    let d = if tracker.needs_stages() { det.detect_with_stages(frame)? } else { det.detect(frame)? };
+    std::hint::black_box(tracker.decide(&d, det.stage_images(), frame.width(), frame.height(), pose));
+    Ok(())
+}
+
+/// Runs `n` frames of a callgrind case (see `BenchArgs::callgrind_case`).
+fn callgrind_case(case: &str, n: usize) -> Result<ExitCode> {
+    if let Some(name) = case.strip_prefix("track-") {
+        use crate::track::{JobConfig, TrackerArg, build_job, run_job};
+        let cfg = JobConfig::load(None)?;
+        let mut job = build_job(beadtrack_sim::library::get(name)?, &cfg, 0, TrackerArg::Beadtrack)?;
+        let mut frames: Vec<(AnyFrame, beadtrack_core::Pose)> = Vec::new();
+        let cancel = std::sync::atomic::AtomicBool::new(false);
+        let _ = run_job(&mut job, &cancel, |step, frame, _| {
+            frames.push((frame.clone(), step.pose));
+            if frames.len() >= n {
+                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+            Ok(())
+        });
+        let mut det = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
+        let mut tracker = TrackerArg::Beadtrack.build(&cfg, job.calibration.clone());
+        for (frame, pose) in frames.iter().take(n) {
+            callgrind_step(&mut det, tracker.as_mut(), frame, *pose)?;
+        }
+        println!("{}", frames.len().min(n));
+        return Ok(ExitCode::SUCCESS);
+    }
+    let (mode, size) = case.split_once('-').context("case is general-WxH, straight-WxH or track-SCENARIO")?;
+    let (w, h) = parse_size(size)?;
+    let mut cfg = DetectConfig::from_toml(OPENCV_BENCH_TOML)?;
+    cfg.mode = match mode {
+        "general" => DetectionMode::General,
+        "straight" => DetectionMode::Straight,
+        _ => bail!("unknown callgrind case {case:?}"),
+    };
+    let mut det = Detector::new(cfg)?;
+    // Two frames, one at 1280x1024: synthesising them dominates a run under
+    // valgrind, and the count needs repeatability, not variety.
+    let distinct = if w * h > 640 * 512 { 1 } else { 2 };
+    let frames: Vec<AnyFrame> =
+        (0..distinct).map(|i| AnyFrame::U16(beadtrack_sim::synthetic::bench_frame(w, h, i))).collect();
+    let mut out = det.detect(&frames[0])?;
+    for i in 0..n {
+        callgrind_frame(&mut det, &frames[i % frames.len()], &mut out)?;
+    }
+    println!("{n}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Wall time of every built-in scenario × `seeds` seeds × both trackers,
+/// closed loop, on all cores (what `beadtrack eval --seeds N` runs).
+fn time_eval(seeds: u64) -> Result<Value> {
+    use crate::track::{JobConfig, TrackerArg};
+    let cfg = JobConfig::load(None)?;
+    let scenarios: Vec<beadtrack_sim::Scenario> = beadtrack_sim::library::BUILT_IN
+        .iter()
+        .map(|(n, _)| beadtrack_sim::library::get(n))
+        .collect::<Result<_, _>>()?;
+    let jobs: Vec<(usize, u64, TrackerArg)> = (0..scenarios.len())
+        .flat_map(|i| (0..seeds).flat_map(move |s| [TrackerArg::Thesis, TrackerArg::Beadtrack].map(move |k| (i, s, k))))
+        .collect();
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let t = Instant::now();
+    let runs = crate::track::run_closed_loops(&scenarios, &cfg, &jobs, &cancel, || {})?;
+    let secs = t.elapsed().as_secs_f64();
+    let frames: u64 = runs.iter().map(|r| r.images).sum();
+    Ok(json!({
+        "scenarios": scenarios.len(), "seeds": seeds, "runs": runs.len(), "frames": frames,
+        "wall_s": secs, "threads": rayon::current_num_threads(),
+    }))
 }
 
 fn parse_size(s: &str) -> Result<(usize, usize)> {
@@ -366,9 +526,11 @@ fn time_set(cfg: &DetectConfig, mode: DetectionMode, set: &SizeSet, n: usize, wa
         .zip(samples.iter_mut())
         .map(|(name, s)| {
             let min = s.iter().copied().fold(f64::INFINITY, f64::min);
+            let med = median(s);
             json!({
                 "tool": "beadtrack", "mode": mode.to_string(), "width": set.width, "height": set.height,
-                "stage": name, "median_ms": median(s), "min_ms": min, "frames": n,
+                "stage": name, "median_ms": med, "min_ms": min, "frames": n,
+                "ns_per_pixel": med * 1e6 / (set.width * set.height) as f64,
             })
         })
         .collect())
@@ -441,6 +603,12 @@ fn opencv_general_ms(res: &Value) -> Option<f64> {
 
 /// Runs `beadtrack bench`.
 pub fn run(args: BenchArgs) -> Result<ExitCode> {
+    if let Some(size) = &args.memory_probe {
+        return memory_probe(size);
+    }
+    if let Some(case) = &args.callgrind_case {
+        return callgrind_case(case, args.n);
+    }
     let cfg = match &args.config {
         Some(p) => crate::load_config(Some(p))?,
         None => DetectConfig::from_toml(OPENCV_BENCH_TOML)?,
@@ -478,6 +646,22 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
     } else {
         Vec::new()
     };
+    let memory = if args.no_memory {
+        None
+    } else {
+        if !args.json {
+            tracing::info!("bench: peak memory of detection at 1280x1024 (a child process)...");
+        }
+        Some(measure_memory("1280x1024")?)
+    };
+    let eval = if args.eval_seeds > 0 {
+        if !args.json {
+            tracing::info!("bench: timing the closed-loop evaluation ({} seeds per scenario)...", args.eval_seeds);
+        }
+        Some(time_eval(args.eval_seeds)?)
+    } else {
+        None
+    };
     let python = find_python(&args);
     let script = find_script(&args);
     let opencv = match (args.opencv, &script) {
@@ -507,17 +691,28 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
             let ours = results.iter().find(|r| {
                 r["mode"] == "general" && r["stage"] == "total" && r["width"] == set.width && r["height"] == set.height
             });
+            let straight = results.iter().find(|r| {
+                r["mode"] == "straight" && r["stage"] == "total" && r["width"] == set.width && r["height"] == set.height
+            });
             if let (Some(c), Some(o)) = (cv_res.and_then(opencv_general_ms), ours.and_then(|o| o["median_ms"].as_f64()))
             {
+                let cv_all = cv_res.and_then(|r| r["median_ms"]["total"].as_f64());
+                let ours_straight = straight.and_then(|r| r["median_ms"].as_f64());
                 ratios.push(json!({
                     "width": set.width, "height": set.height, "beadtrack_general_ms": o,
                     "opencv_general_ms": c, "ratio": o / c,
-                    "opencv_all_stages_ms": cv_res.and_then(|r| r["median_ms"]["total"].as_f64()),
+                    "opencv_all_stages_ms": cv_all,
+                    "beadtrack_straight_ms": ours_straight,
+                    "straight_ratio": ours_straight.zip(cv_all).map(|(a, b)| a / b),
                 }));
             }
         }
     }
+    let targets = targets(&results, &ratios, &tracking, &links, memory.as_ref(), eval.as_ref());
     let report = json!({
+        "targets": targets,
+        "memory": memory,
+        "eval": eval,
         "tool": "beadtrack",
         "version": env!("CARGO_PKG_VERSION"),
         "threads": 1,
@@ -537,6 +732,83 @@ pub fn run(args: BenchArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// One target of issue #9: the measured value beside its limit.
+fn target(name: &str, value: Option<f64>, limit: f64, unit: &str) -> Value {
+    json!({ "target": name, "value": value, "limit": limit, "unit": unit, "met": value.map(|v| v <= limit) })
+}
+
+/// Every target of issue #9 that this run measured.
+fn targets(
+    results: &[Value],
+    ratios: &[Value],
+    tracking: &[Value],
+    links: &[Value],
+    memory: Option<&Value>,
+    eval: Option<&Value>,
+) -> Vec<Value> {
+    let mut out = Vec::new();
+    let total = |mode: &str, w: u64, h: u64| {
+        results
+            .iter()
+            .find(|r| r["mode"] == mode && r["stage"] == "total" && r["width"] == w && r["height"] == h)
+            .and_then(|r| r["median_ms"].as_f64())
+    };
+    if let Some(v) = total("general", 320, 256) {
+        out.push(target("general detection, 320x256, one thread (median)", Some(v), 0.25, "ms/frame"));
+    }
+    for r in ratios {
+        let size = format!("{}x{}", r["width"], r["height"]);
+        out.push(target(&format!("general detection / OpenCV, {size}"), r["ratio"].as_f64(), 0.5, "ratio"));
+        if let Some(v) = r["straight_ratio"].as_f64() {
+            out.push(target(
+                &format!("straight mode with Hough / OpenCV with HoughLinesP, {size}"),
+                Some(v),
+                0.5,
+                "ratio",
+            ));
+        }
+    }
+    if let Some(worst) = tracking.iter().filter_map(|t| t["beadtrack_total_ms"].as_f64()).reduce(f64::max) {
+        out.push(target(
+            "tracker step (detection + beadtrack decision), worst scenario (median)",
+            Some(worst),
+            0.5,
+            "ms/frame",
+        ));
+    }
+    let per_px: Vec<f64> = results
+        .iter()
+        .filter(|r| r["mode"] == "general" && r["stage"] == "total")
+        .filter_map(|r| r["ns_per_pixel"].as_f64())
+        .collect();
+    if per_px.len() >= 2 {
+        let (lo, hi) = per_px.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &v| (a.min(v), b.max(v)));
+        // Linear in the pixel count: ns/pixel within a factor 1.5 across sizes.
+        out.push(target(
+            "general detection, largest / smallest ns per pixel across sizes",
+            Some(hi / lo),
+            1.5,
+            "ratio",
+        ));
+    }
+    if let Some(m) = memory {
+        out.push(target("peak resident memory, detection at 1280x1024", m["peak_rss_mib"].as_f64(), 32.0, "MiB"));
+    }
+    if let Some(e) = eval {
+        let name = format!("closed-loop eval, {} scenarios x {} seeds x 2 trackers", e["scenarios"], e["seeds"]);
+        out.push(target(&name, e["wall_s"].as_f64(), 60.0, "s"));
+    }
+    for l in links {
+        let name = format!("{} link packet-to-reply p99 under eval load", l["protocol"].as_str().unwrap_or("?"));
+        out.push(target(&name, l["packet_to_reply_us"]["p99_us"].as_f64(), 1000.0, "us"));
+    }
+    out.push(json!({
+        "target": "heap allocations per frame in steady state",
+        "measured_by": "cargo test -p beadtrack-vision --test alloc",
+    }));
+    out
+}
+
 fn print_table(report: &Value) {
     let empty = Vec::new();
     let results = report["results"].as_array().unwrap_or(&empty);
@@ -546,6 +818,16 @@ fn print_table(report: &Value) {
         if key != last {
             println!("\n{key} (ms per frame, median / min over {} frames)", r["frames"]);
             last = key;
+        }
+        if r["stage"] == "total" {
+            println!(
+                "  {:<8} {:>8.4} {:>8.4}   ({:.2} ns/pixel)",
+                "total",
+                r["median_ms"].as_f64().unwrap_or(f64::NAN),
+                r["min_ms"].as_f64().unwrap_or(f64::NAN),
+                r["ns_per_pixel"].as_f64().unwrap_or(f64::NAN)
+            );
+            continue;
         }
         println!(
             "  {:<8} {:>8.4} {:>8.4}",
@@ -583,6 +865,24 @@ fn print_table(report: &Value) {
                 r["ratio"].as_f64().unwrap_or(f64::NAN),
                 r["beadtrack_step_ms"].as_f64().unwrap_or(f64::NAN)
             );
+        }
+    }
+    if let Some(ts) = report["targets"].as_array() {
+        println!("\ntargets (issue #9):");
+        for t in ts {
+            let name = t["target"].as_str().unwrap_or("?");
+            match t["value"].as_f64() {
+                Some(v) => println!(
+                    "  {:<4} {name}: {v:.3} {} (limit {})",
+                    if t["met"] == true { "met" } else { "MISS" },
+                    t["unit"].as_str().unwrap_or(""),
+                    t["limit"]
+                ),
+                None if t["measured_by"].is_string() => {
+                    println!("  ---- {name}: measured by {}", t["measured_by"].as_str().unwrap_or(""))
+                }
+                None => println!("  ---- {name}: not measured"),
+            }
         }
     }
     if let Some(rs) = report["render"].as_array().filter(|r| !r.is_empty()) {

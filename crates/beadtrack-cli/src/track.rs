@@ -723,9 +723,31 @@ pub struct EvalArgs {
     report: bool,
 }
 
+/// The closed-loop runs of an evaluation, `(scenario index, seed, tracker)`
+/// each, in parallel on all cores; `done` is called after each run.
+pub fn run_closed_loops(
+    scenarios: &[beadtrack_sim::Scenario],
+    cfg: &JobConfig,
+    jobs: &[(usize, u64, TrackerArg)],
+    cancel: &AtomicBool,
+    done: impl Fn() + Sync,
+) -> Result<Vec<Summary>> {
+    use rayon::prelude::*;
+    let results: Vec<Result<Summary>> = jobs
+        .par_iter()
+        .map(|&(i, seed, kind)| {
+            let mut job = build_job(scenarios[i].clone(), cfg, seed, kind)?;
+            let (steps, outcome) = run_job(&mut job, cancel, |_, _, _| Ok(()));
+            done();
+            tracing::debug!(scenario = %scenarios[i].name, seed, tracker = ?kind, frames = outcome.frames, stop = outcome.stop.name(), "run done");
+            Ok(summarise(&scenarios[i].name, seed, kind, &job.sim, &steps, &outcome))
+        })
+        .collect();
+    results.into_iter().collect()
+}
+
 /// Runs `beadtrack eval`.
 pub fn eval(a: EvalArgs) -> Result<ExitCode> {
-    use rayon::prelude::*;
     let cfg = JobConfig::load(a.config.as_deref())?;
     let names: Vec<String> = if a.scenarios.is_empty() {
         beadtrack_sim::library::BUILT_IN.iter().map(|(n, _)| n.to_string()).collect()
@@ -756,18 +778,8 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         trackers.len()
     );
     let cancel = AtomicBool::new(false);
-    let results: Vec<Result<Summary>> = jobs
-        .par_iter()
-        .map(|&(i, seed, kind)| {
-            let mut job = build_job(scenarios[i].clone(), &cfg, seed, kind)?;
-            let (steps, outcome) = run_job(&mut job, &cancel, |_, _, _| Ok(()));
-            bar.inc(1);
-            tracing::debug!(scenario = %scenarios[i].name, seed, tracker = ?kind, frames = outcome.frames, stop = outcome.stop.name(), "run done");
-            Ok(summarise(&scenarios[i].name, seed, kind, &job.sim, &steps, &outcome))
-        })
-        .collect();
+    let runs = run_closed_loops(&scenarios, &cfg, &jobs, &cancel, || bar.inc(1))?;
     bar.finish_and_clear();
-    let runs: Vec<Summary> = results.into_iter().collect::<Result<_>>()?;
     let mut rows = Vec::new();
     for sc in &scenarios {
         for kind in &trackers {

@@ -170,6 +170,8 @@ pub struct LinkStats {
     pub command_to_reply: LatencySummary,
     /// Events dropped because the event log was full.
     pub events_dropped: u64,
+    /// The reply thread runs at real-time priority (see `LinkConfig::realtime_priority`).
+    pub realtime: bool,
 }
 
 const MAX_EVENTS: usize = 10_000;
@@ -290,6 +292,13 @@ pub struct LinkConfig {
     pub anchor: Option<Pose>,
     /// KUKA RSI element names and correction mode.
     pub rsi: crate::rsi::RsiConfig,
+    /// Real-time priority (Linux `SCHED_FIFO`, 1..99) asked for the thread
+    /// that answers the controller, so that image processing on the same
+    /// cores cannot delay a reply by a scheduler time slice; 0 to leave the
+    /// thread at normal priority. Needs root or `CAP_SYS_NICE`; without it
+    /// the thread runs at normal priority and the link says so
+    /// (`LinkStats::realtime`).
+    pub realtime_priority: u8,
 }
 
 impl Default for LinkConfig {
@@ -305,6 +314,7 @@ impl Default for LinkConfig {
             frame_period_s: 0.04,
             anchor: None,
             rsi: crate::rsi::RsiConfig::default(),
+            realtime_priority: 50,
         }
     }
 }
@@ -624,7 +634,29 @@ impl RobotLink for StreamLink {
     }
 }
 
+/// Asks for real-time scheduling of the calling thread; whether it was granted.
+fn raise_priority(priority: u8) -> bool {
+    if priority == 0 {
+        return false;
+    }
+    #[cfg(target_os = "linux")]
+    {
+        use thread_priority::{
+            RealtimeThreadSchedulePolicy, ThreadPriority, ThreadSchedulePolicy, set_thread_priority_and_policy,
+            thread_native_id,
+        };
+        let Ok(value) = priority.min(99).try_into() else { return false };
+        let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo);
+        set_thread_priority_and_policy(thread_native_id(), ThreadPriority::Crossplatform(value), policy).is_ok()
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        false
+    }
+}
+
 fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: Mode, mut config: LinkConfig) {
+    lock(&shared.stats).0.realtime = raise_priority(config.realtime_priority);
     let mut cell = config.cell;
     let mut buf = vec![0u8; MAX_DATAGRAM + 1];
     let mut reply = Vec::with_capacity(1024);

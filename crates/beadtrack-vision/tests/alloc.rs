@@ -4,7 +4,7 @@
 //! so that each buffer has met its largest frame before counting starts.
 #![allow(clippy::unwrap_used, clippy::panic)] // tests
 
-use beadtrack_core::{AnyFrame, BeadDetection, Frame};
+use beadtrack_core::{AnyFrame, BeadDetection, DetectionMode, Frame};
 use beadtrack_vision::{DetectConfig, Detector};
 
 #[global_allocator]
@@ -21,20 +21,17 @@ fn samples() -> Vec<AnyFrame> {
         .collect()
 }
 
-#[test]
-fn general_mode_detection_allocates_nothing_per_frame_in_steady_state() {
-    let frames = samples();
-    let mut detector = Detector::new(DetectConfig::default()).unwrap();
-    // The reference results, from the allocating API.
+/// Runs `rounds` passes over `frames` with `detect_into` after a warm-up
+/// pass, checks each result against `detect`'s, and returns the heap blocks
+/// allocated while counting.
+fn blocks_in_steady_state(detector: &mut Detector, frames: &[AnyFrame], rounds: usize) -> (u64, u64) {
     let want: Vec<BeadDetection> = frames.iter().map(|f| detector.detect(f).unwrap()).collect();
     assert!(want.iter().all(|d| d.found), "every sample holds a bead");
     let mut det = detector.detect(&frames[0]).unwrap();
-    for f in &frames {
+    for f in frames {
         detector.detect_into(f, &mut det).unwrap();
     }
-    let _profiler = dhat::Profiler::builder().testing().build();
     let before = dhat::HeapStats::get();
-    let rounds = 20;
     for _ in 0..rounds {
         for (f, w) in frames.iter().zip(&want) {
             detector.detect_into(f, &mut det).unwrap();
@@ -42,14 +39,25 @@ fn general_mode_detection_allocates_nothing_per_frame_in_steady_state() {
         }
     }
     let after = dhat::HeapStats::get();
-    let frames_run = (rounds * frames.len()) as u64;
-    let blocks = after.total_blocks - before.total_blocks;
-    assert_eq!(
-        blocks,
-        0,
-        "{blocks} allocations ({} bytes) in {frames_run} frames",
-        after.total_bytes - before.total_bytes
-    );
+    (after.total_blocks - before.total_blocks, after.total_bytes - before.total_bytes)
+}
+
+// One test, because dhat allows one profiler at a time.
+#[test]
+fn detection_allocates_nothing_per_frame_in_steady_state_in_both_modes() {
+    let frames = samples();
+    let _profiler = dhat::Profiler::builder().testing().build();
+    let rounds = 20;
+    for mode in [DetectionMode::General, DetectionMode::Straight] {
+        let mut cfg = DetectConfig::default();
+        cfg.mode = mode;
+        let mut detector = Detector::new(cfg).unwrap();
+        let (blocks, bytes) = blocks_in_steady_state(&mut detector, &frames, rounds);
+        let frames_run = rounds * frames.len();
+        assert_eq!(blocks, 0, "{mode} mode: {blocks} allocations ({bytes} bytes) in {frames_run} frames");
+    }
+    let mut detector = Detector::new(DetectConfig::default()).unwrap();
+    let mut det = detector.detect(&frames[0]).unwrap();
     // A frame that cannot be read leaves no stale bead behind.
     let nan = AnyFrame::F32(Frame::from_vec(8, 8, vec![f32::NAN; 64]).unwrap());
     assert!(detector.detect_into(&nan, &mut det).is_err());
