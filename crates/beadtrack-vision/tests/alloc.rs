@@ -49,9 +49,7 @@ fn detection_allocates_nothing_per_frame_in_steady_state_in_both_modes() {
     let _profiler = dhat::Profiler::builder().testing().build();
     let rounds = 20;
     for mode in [DetectionMode::General, DetectionMode::Straight] {
-        let mut cfg = DetectConfig::default();
-        cfg.mode = mode;
-        let mut detector = Detector::new(cfg).unwrap();
+        let mut detector = Detector::new(DetectConfig { mode, ..Default::default() }).unwrap();
         let (blocks, bytes) = blocks_in_steady_state(&mut detector, &frames, rounds);
         let frames_run = rounds * frames.len();
         assert_eq!(blocks, 0, "{mode} mode: {blocks} allocations ({bytes} bytes) in {frames_run} frames");
