@@ -38,7 +38,7 @@
 use beadtrack_core::{BeadDetection, Frame, Move, Point2, Pose};
 use beadtrack_vision::StageImages;
 use beadtrack_vision::centerline::{CenterlineScratch, centerline};
-use beadtrack_vision::profile::{FeatureKind, ProfileScratch, features, sample_line};
+use beadtrack_vision::profile::{FeatureKind, ProfileScratch, features_into, sample_line};
 use serde::{Deserialize, Serialize};
 
 use crate::calibration::Calibration;
@@ -319,6 +319,20 @@ fn multiples(step: f64, limit: f64) -> impl Iterator<Item = f64> {
     (1..=n).map(move |i| i as f64 * step)
 }
 
+/// A ridge across one slice: (offset mm, width mm, contrast, top, base).
+type Candidate = (f64, f64, f64, f64, f64);
+
+/// Memory of [`BeadTracker::read`], kept between frames.
+#[derive(Debug, Clone, Default)]
+struct ReadBuffers {
+    features: Vec<beadtrack_vision::profile::ProfileFeature>,
+    /// The ridges of every slice, slice after slice.
+    ridges: Vec<Candidate>,
+    /// Per slice: the point on the arc, its normal, and its ridges' range.
+    slices: Vec<([f64; 2], [f64; 2], std::ops::Range<usize>)>,
+    contrasts: Vec<f64>,
+}
+
 /// The beadtrack tracker.
 #[derive(Debug, Clone)]
 pub struct BeadTracker {
@@ -327,6 +341,8 @@ pub struct BeadTracker {
     centerline: CenterlineScratch,
     profile: ProfileScratch,
     line: Vec<f32>,
+    /// Per-frame buffers of `read`, reused.
+    read_buf: ReadBuffers,
     images: usize,
     travelled_mm: f64,
     filter: Option<BeadFilter>,
@@ -365,6 +381,7 @@ impl BeadTracker {
             centerline: CenterlineScratch::default(),
             profile: ProfileScratch::default(),
             line: Vec::new(),
+            read_buf: ReadBuffers::default(),
             images: 0,
             travelled_mm: 0.0,
             filter: None,
@@ -426,10 +443,9 @@ impl BeadTracker {
         let width_px = self.width_mm / m;
         let tol = self.cfg.width_tolerance;
         let reach = (view.w.hypot(view.h) * m) * 0.75;
-        // Ridges of the right width, per slice: (offset mm, width mm, contrast, top, base).
-        type Candidate = (f64, f64, f64, f64, f64);
-        type Slice = ([f64; 2], [f64; 2], Vec<Candidate>);
-        let mut slices: Vec<Slice> = Vec::new();
+        let ReadBuffers { features: found, ridges, slices, contrasts } = &mut self.read_buf;
+        slices.clear();
+        ridges.clear();
         let mut r = Reading::default();
         // Slices along a circle stop half-way round it, either way.
         let k_abs = arc.curvature_per_mm.abs();
@@ -452,9 +468,9 @@ impl BeadTracker {
             let step = (width_px / 12.0).clamp(1.0, 8.0);
             let n = (((half_mm / m) + 1.5 * width_px) / step + 4.0).ceil() as usize;
             sample_line(img, px.sub(view.roi), npx, n, step, &mut self.line);
-            let found = features(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile);
-            let mut ridges: Vec<Candidate> = Vec::new();
-            for f in &found {
+            features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, found);
+            let first = ridges.len();
+            for f in found.iter() {
                 let off_mm = (f.position - n as f64) * step * m;
                 if off_mm.abs() > half_mm {
                     continue;
@@ -471,32 +487,34 @@ impl BeadTracker {
                     }
                 }
             }
-            slices.push((p, normal, ridges));
+            slices.push((p, normal, first..ridges.len()));
         }
         // The contrast a ridge needs: a fraction of the learned contrast, or
         // of this frame's typical ridge when the whole frame is fainter (the
         // global stretch changes when a dark zone enters the view).
-        let mut all: Vec<f64> = slices.iter().flat_map(|x| x.2.iter().map(|c| c.2)).collect();
-        let frame_typical = if all.is_empty() {
+        contrasts.clear();
+        contrasts.extend(ridges.iter().map(|c| c.2));
+        let frame_typical = if contrasts.is_empty() {
             f64::INFINITY
         } else {
-            all.sort_by(f64::total_cmp);
-            all[all.len() / 2]
+            contrasts.sort_unstable_by(f64::total_cmp);
+            contrasts[contrasts.len() / 2]
         };
         let reference = if self.contrast.is_finite() { self.contrast.min(frame_typical) } else { frame_typical };
         let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * reference);
-        for (p, normal, mut ridges) in slices {
-            let before = ridges.len();
-            ridges.retain(|c| c.2 >= min_contrast);
-            r.contrast_rejected += before - ridges.len();
+        for (p, normal, range) in slices.iter() {
+            let (p, normal) = (*p, *normal);
+            let all = &ridges[range.clone()];
+            let kept = || all.iter().copied().filter(|c| c.2 >= min_contrast);
+            r.contrast_rejected += all.len() - kept().count();
             // Offsets are along the image normal, which is the arc's left normal.
             let chosen = match self.cfg.policy {
-                BeadPolicy::History => ridges.iter().copied().min_by(|a, b| a.0.abs().total_cmp(&b.0.abs())),
-                BeadPolicy::Left => ridges.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0)),
-                BeadPolicy::Right => ridges.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0)),
+                BeadPolicy::History => kept().min_by(|a, b| a.0.abs().total_cmp(&b.0.abs())),
+                BeadPolicy::Left => kept().max_by(|a, b| a.0.total_cmp(&b.0)),
+                BeadPolicy::Right => kept().min_by(|a, b| a.0.total_cmp(&b.0)),
                 BeadPolicy::Midline => {
-                    let lo = ridges.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
-                    let hi = ridges.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0));
+                    let lo = kept().min_by(|a, b| a.0.total_cmp(&b.0));
+                    let hi = kept().max_by(|a, b| a.0.total_cmp(&b.0));
                     lo.zip(hi).map(|(a, b)| (0.5 * (a.0 + b.0), 0.5 * (a.1 + b.1), a.2.min(b.2), a.3, a.4))
                 }
             };

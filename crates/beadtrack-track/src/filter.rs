@@ -88,10 +88,30 @@ impl Arc {
     /// Arc length to the point of the arc nearest `p`, and the signed
     /// distance of `p` from the arc (positive to the left).
     pub fn locate(&self, p: [f64; 2]) -> (f64, f64) {
-        let (t, n) = self.axes();
-        let q = [p[0] - self.origin_mm[0], p[1] - self.origin_mm[1]];
+        Located::new(*self).locate(p)
+    }
+}
+
+/// An arc with its axes worked out once, for locating many points.
+#[derive(Debug, Clone, Copy)]
+struct Located {
+    arc: Arc,
+    t: [f64; 2],
+    n: [f64; 2],
+}
+
+impl Located {
+    fn new(arc: Arc) -> Located {
+        let (t, n) = arc.axes();
+        Located { arc, t, n }
+    }
+
+    /// [`Arc::locate`].
+    fn locate(&self, p: [f64; 2]) -> (f64, f64) {
+        let (t, n) = (self.t, self.n);
+        let q = [p[0] - self.arc.origin_mm[0], p[1] - self.arc.origin_mm[1]];
         let (u, v) = (q[0] * t[0] + q[1] * t[1], q[0] * n[0] + q[1] * n[1]);
-        let k = self.curvature_per_mm;
+        let k = self.arc.curvature_per_mm;
         if k.abs() < 1e-9 {
             return (u, v);
         }
@@ -104,10 +124,12 @@ impl Arc {
     }
 }
 
-/// Signed lateral residual of `p` from the arc `reference` shifted by
-/// `d` mm to its left, turned by `phi` rad and bent to `kappa`.
-fn residual(reference: &Arc, p: [f64; 2], x: &Vector3<f64>) -> f64 {
-    reference.shifted(x[0], x[1], x[2]).locate(p).1
+/// The arc `reference` shifted by `d` mm to its left, turned by `phi` rad
+/// and bent to `kappa` (`x = [d, phi, kappa]`), ready for residuals: the
+/// signed lateral distance of a point from it. Made once per state, not per
+/// point (the sines and cosines were a tenth of a tracker step).
+fn shifted(reference: &Arc, x: &Vector3<f64>) -> Located {
+    Located::new(reference.shifted(x[0], x[1], x[2]))
 }
 
 /// A robust fit of an arc to `points` about `reference`: the shift, turn
@@ -155,7 +177,8 @@ pub fn fit_arc(
     let mut x = Vector3::new(0.0, 0.0, prior_kappa);
     // Start from the points that agree with the reference: an outlier at the
     // end of the span would otherwise bend the first step.
-    let r0: Vec<f64> = points.iter().map(|&p| residual(reference, p, &x)).collect();
+    let at_x = shifted(reference, &x);
+    let r0: Vec<f64> = points.iter().map(|&p| at_x.locate(p).1).collect();
     let mut sorted = r0.clone();
     sorted.sort_by(f64::total_cmp);
     let mid = sorted[sorted.len() / 2];
@@ -173,15 +196,19 @@ pub fn fit_arc(
         let mut a = Matrix3::<f64>::zeros();
         let mut b = Vector3::<f64>::zeros();
         let mut kept = 0usize;
+        let at_x = shifted(reference, &x);
+        let steps = [(0usize, 1e-4), (1, 1e-5), (2, 1e-6)].map(|(c, h)| {
+            let mut xp = x;
+            xp[c] += h;
+            let mut xm = x;
+            xm[c] -= h;
+            (c, h, shifted(reference, &xp), shifted(reference, &xm))
+        });
         for (p, _) in points.iter().zip(&inliers).filter(|(_, k)| **k) {
-            let r = residual(reference, *p, &x);
+            let r = at_x.locate(*p).1;
             let mut j = Vector3::zeros();
-            for (c, h) in [(0usize, 1e-4), (1, 1e-5), (2, 1e-6)].into_iter().take(free) {
-                let mut xp = x;
-                xp[c] += h;
-                let mut xm = x;
-                xm[c] -= h;
-                j[c] = (residual(reference, *p, &xp) - residual(reference, *p, &xm)) / (2.0 * h);
+            for (c, h, plus, minus) in steps.iter().take(free) {
+                j[*c] = (plus.locate(*p).1 - minus.locate(*p).1) / (2.0 * h);
             }
             a += j * j.transpose();
             b += j * r;
@@ -198,7 +225,8 @@ pub fn fit_arc(
         x -= inv * b;
         jtj = a;
         // Outliers: from the third round, by the median absolute residual.
-        let res: Vec<f64> = points.iter().map(|&p| residual(reference, p, &x).abs()).collect();
+        let at_x = shifted(reference, &x);
+        let res: Vec<f64> = points.iter().map(|&p| at_x.locate(p).1.abs()).collect();
         let mut kept_res: Vec<f64> = res.iter().zip(&inliers).filter(|(_, k)| **k).map(|(r, _)| *r).collect();
         kept_res.sort_by(f64::total_cmp);
         let mad = kept_res[kept_res.len() / 2];

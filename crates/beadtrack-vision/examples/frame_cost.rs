@@ -76,7 +76,14 @@ fn canny_breakdown(det: &mut Detector, frame: &AnyFrame) {
     let mut ext = Vec::new();
     let t = Instant::now();
     for _ in 0..n {
-        canny::canny_with_extremes(&med, p, &mut s, &mut e, Some(&mut ext));
+        canny::canny_with_extremes(
+            &med,
+            (canny::HighThreshold::Magnitude(p.high), 0.4),
+            (p.norm, p.ties),
+            &mut s,
+            &mut e,
+            Some(&mut ext),
+        );
     }
     let fused = t.elapsed().as_secs_f64() * 1e3 / n as f64;
     println!("gradient {g:.4} ms, nms+hysteresis {hy:.4} ms, canny_with_extremes {fused:.4} ms");

@@ -452,35 +452,54 @@ pub fn hysteresis(s: &mut CannyScratch, params: CannyParams, dst: &mut Frame<u8>
     trace(s, dst, None)
 }
 
-/// [`canny`] with each row's suppression right after the gradient of the row
-/// below it, while both are in cache, and the hull candidates collected in
-/// the final pass. Returns the edge count.
+/// The high threshold of a fused run, decided once the gradient is known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HighThreshold {
+    /// A gradient magnitude.
+    Magnitude(f64),
+    /// This fraction of the largest gradient magnitude.
+    FractionOfMax(f64),
+    /// MATLAB's percentile rule ([`percentile_high_threshold`]) with this
+    /// not-edge fraction.
+    Percentile(f64),
+}
+
+/// [`canny`] in one call for any threshold rule: the gradient, the high
+/// threshold (`low = low_ratio × high`), suppression, hysteresis, and the
+/// hull candidates collected in the final pass (see
+/// [`crate::hull::row_extremes`]). Returns (high threshold, edge count).
 #[multiversion(targets("x86_64+avx2+fma"))]
 pub fn canny_with_extremes(
     src: &Frame<u8>,
-    params: CannyParams,
+    (high, low_ratio): (HighThreshold, f64),
+    (norm, ties): (GradientNorm, NmsTies),
     s: &mut CannyScratch,
     dst: &mut Frame<u8>,
     mut extremes: Option<&mut Vec<beadtrack_core::Point2>>,
-) -> usize {
+) -> (f64, usize) {
     let (w, h) = (src.width(), src.height());
-    prepare(s, w, h, params.norm);
+    prepare(s, w, h, norm);
     dst.reshape(w, h);
     if let Some(e) = extremes.as_deref_mut() {
         e.clear();
     }
     if w == 0 || h == 0 {
-        return 0;
+        return (0.0, 0);
     }
-    let nms = Nms::new(params);
-    s.stack.clear();
     for y in 0..h {
         gradient_row(src, y, s);
     }
+    let high = match high {
+        HighThreshold::Magnitude(t) => t,
+        HighThreshold::FractionOfMax(f) => f * max_magnitude(s),
+        HighThreshold::Percentile(p) => percentile_high_threshold(s, p),
+    };
+    let nms = Nms::new(CannyParams { low: low_ratio * high, high, norm, ties });
+    s.stack.clear();
     for y in 0..h {
         nms_at(s, y, nms);
     }
-    trace(s, dst, extremes)
+    (high, trace(s, dst, extremes))
 }
 
 /// Canny edge map of `src` into `dst` (255 = edge); returns the edge count.
@@ -496,7 +515,8 @@ pub fn canny_with_extremes(
 /// assert_eq!(n, 6); // one pixel per row
 /// ```
 pub fn canny(src: &Frame<u8>, params: CannyParams, scratch: &mut CannyScratch, dst: &mut Frame<u8>) -> usize {
-    canny_with_extremes(src, params, scratch, dst, None)
+    gradient(src, params.norm, scratch);
+    hysteresis(scratch, params, dst)
 }
 
 #[cfg(test)]
@@ -533,6 +553,50 @@ mod tests {
                 .collect(),
         )
         .unwrap()
+    }
+
+    #[test]
+    fn the_fused_pass_equals_gradient_then_hysteresis_for_every_rule() {
+        // A noisy ramp with a bright band: many weak, strong and tied pixels.
+        let (w, h) = (61, 47);
+        let mut state = 12345u32;
+        let img = Frame::from_vec(
+            w,
+            h,
+            (0..w * h)
+                .map(|i| {
+                    state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                    let band = if (i % w).abs_diff(30) < 6 { 90 } else { 0 };
+                    (40 + (i / w) + band + (state >> 28) as usize).min(255) as u8
+                })
+                .collect(),
+        )
+        .unwrap();
+        for norm in [GradientNorm::L1, GradientNorm::L2] {
+            for ties in [NmsTies::OpenCv, NmsTies::Symmetric] {
+                let mut s = CannyScratch::default();
+                gradient(&img, norm, &mut s);
+                let max = max_magnitude(&s);
+                let pct = percentile_high_threshold(&s, 0.7);
+                for (rule, high) in [
+                    (HighThreshold::Magnitude(60.0), 60.0),
+                    (HighThreshold::FractionOfMax(0.3), 0.3 * max),
+                    (HighThreshold::Percentile(0.7), pct),
+                ] {
+                    let (mut want, mut got) = (Frame::default(), Frame::default());
+                    gradient(&img, norm, &mut s);
+                    let n_want = hysteresis(&mut s, CannyParams { low: 0.4 * high, high, norm, ties }, &mut want);
+                    let mut ext = Vec::new();
+                    let (t, n) = canny_with_extremes(&img, (rule, 0.4), (norm, ties), &mut s, &mut got, Some(&mut ext));
+                    assert_eq!((t, n), (high, n_want), "{norm:?} {ties:?} {rule:?}");
+                    assert_eq!(got, want, "{norm:?} {ties:?} {rule:?}");
+                    let mut want_ext = Vec::new();
+                    crate::hull::row_extremes(&want, &mut want_ext);
+                    assert_eq!(ext, want_ext);
+                    assert!(n > 20, "the test image needs edges ({n})");
+                }
+            }
+        }
     }
 
     #[test]

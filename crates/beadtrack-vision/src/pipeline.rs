@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use beadtrack_core::{AnyFrame, BeadDetection, DetectionMode, Frame, FrameView, NoBeadReason, Pixel, Point2};
 
-use crate::canny::{self, CannyParams, CannyScratch};
+use crate::canny::{self, CannyScratch, HighThreshold};
 use crate::config::{CannyHigh, CannySource, DetectConfig, OtsuScale};
 use crate::morphology::{self, Connectivity, MorphScratch, RectElement};
 use crate::stretch::{self, StretchLimits, StretchScratch};
@@ -386,43 +386,24 @@ impl Detector {
             return Ok(det);
         }
         let src = if source == CannySource::Morph { &ws.images.morph } else { &ws.images.median };
-        // Thresholds known before the gradient take the fused pass, which
-        // also collects the hull candidates; the others need the whole
-        // gradient first.
-        let known = match cfg.canny.high {
-            CannyHigh::Otsu { scale, of: OtsuScale::GrayLevels } => Some(scale * f64::from(o.level)),
-            CannyHigh::Fixed { value } => Some(value),
-            _ => None,
-        };
-        let norm = cfg.canny.gradient;
-        let params = |high: f64| CannyParams { low: cfg.canny.low_ratio * high, high, norm, ties: cfg.canny.nms_ties };
-        let (high, n_edges) = match known {
-            Some(high) => {
-                let n = canny::canny_with_extremes(
-                    src,
-                    params(high),
-                    &mut ws.canny,
-                    &mut ws.images.edges,
-                    Some(&mut ws.points),
-                );
-                (high, n)
+        let rule = match cfg.canny.high {
+            CannyHigh::Otsu { scale, of: OtsuScale::GrayLevels } => {
+                HighThreshold::Magnitude(scale * f64::from(o.level))
             }
-            None => {
-                canny::gradient(src, norm, &mut ws.canny);
-                let high = match cfg.canny.high {
-                    CannyHigh::Otsu { scale, .. } => {
-                        scale * f64::from(o.level) / 255.0 * canny::max_magnitude(&ws.canny)
-                    }
-                    CannyHigh::Percentile { not_edge_fraction } => {
-                        canny::percentile_high_threshold(&ws.canny, not_edge_fraction)
-                    }
-                    CannyHigh::Fixed { value } => value,
-                };
-                let n = canny::hysteresis(&mut ws.canny, params(high), &mut ws.images.edges);
-                hull::row_extremes(&ws.images.edges, &mut ws.points);
-                (high, n)
+            CannyHigh::Otsu { scale, of: OtsuScale::MaxGradient } => {
+                HighThreshold::FractionOfMax(scale * f64::from(o.level) / 255.0)
             }
+            CannyHigh::Percentile { not_edge_fraction } => HighThreshold::Percentile(not_edge_fraction),
+            CannyHigh::Fixed { value } => HighThreshold::Magnitude(value),
         };
+        let (high, n_edges) = canny::canny_with_extremes(
+            src,
+            (rule, cfg.canny.low_ratio),
+            (cfg.canny.gradient, cfg.canny.nms_ties),
+            &mut ws.canny,
+            &mut ws.images.edges,
+            Some(&mut ws.points),
+        );
         let low = cfg.canny.low_ratio * high;
         det.canny_low = low;
         det.canny_high = high;

@@ -39,6 +39,7 @@ pub struct ProfileFeature {
 
 /// Samples `img` along the line `origin + k · step · dir`, `k = -n ..= n`,
 /// with bilinear interpolation; samples outside the image are NaN.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
 pub fn sample_line(img: &Frame<u8>, origin: Point2, dir: Point2, n: usize, step: f64, out: &mut Vec<f32>) {
     out.clear();
     let (w, h) = (img.width(), img.height());
@@ -76,12 +77,26 @@ pub struct ProfileScratch {
 /// is reported when its height is at least `min_contrast` and no ridge
 /// explains it. NaN samples (outside the image) are never part of a feature.
 pub fn features(profile: &[f32], width: f64, min_contrast: f64, scratch: &mut ProfileScratch) -> Vec<ProfileFeature> {
+    let mut out = Vec::new();
+    features_into(profile, width, min_contrast, scratch, &mut out);
+    out
+}
+
+/// [`features`] into `out` (cleared first), so that a frame loop reuses it.
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+pub fn features_into(
+    profile: &[f32],
+    width: f64,
+    min_contrast: f64,
+    scratch: &mut ProfileScratch,
+    out: &mut Vec<ProfileFeature>,
+) {
+    out.clear();
     let n = profile.len();
     let half = (0.5 * width).round().max(1.0) as usize;
     let flank = half.max(3);
-    let mut out = Vec::new();
     if n < 2 * (half + flank) + 1 || !min_contrast.is_finite() {
-        return out;
+        return;
     }
     // Prefix sums, and of NaNs: a window that holds a NaN has a NaN mean.
     let ProfileScratch { prefix, nans, response } = scratch;
@@ -185,7 +200,6 @@ pub fn features(profile: &[f32], width: f64, min_contrast: f64, scratch: &mut Pr
             });
         }
     }
-    out
 }
 
 #[cfg(test)]

@@ -314,15 +314,33 @@ fn adjust_in_range<T: IntSample>(
     dst: &mut Frame<u8>,
 ) {
     let (_, lut) = scratch.int_tables();
-    for (v, o) in (min..=max).zip(&mut lut[min..=max]) {
-        *o = stretch_sample(v as f64, lim, T::FULL_MAX, cfg);
-    }
+    fill_lut(&mut lut[..], (min, max), lim, T::FULL_MAX, cfg);
     dst.reshape(view.width(), view.height());
     let w = view.width();
     for (row, out) in view.rows().zip(dst.as_mut_slice().chunks_exact_mut(w.max(1))) {
         for (o, &v) in out.iter_mut().zip(row) {
             *o = lut[v.index() & (INT_BINS - 1)];
         }
+    }
+}
+
+/// The 8-bit value of every sample in `min..=max`, into `lut[min..=max]`.
+/// Every curve clamps to the limits first, so the samples outside them take
+/// the value at the limit: only the values between the limits (the middle
+/// 98 % of a noisy frame's range, often far fewer than min..max) are
+/// computed one by one.
+fn fill_lut(lut: &mut [u8], (min, max): (usize, usize), lim: StretchLimits, full_max: f64, cfg: &StretchConfig) {
+    let value = |v: f64| stretch_sample(v, lim, full_max, cfg);
+    let lo = (lim.low.max(0.0).ceil() as usize).clamp(min, max + 1);
+    let hi = (lim.high.max(0.0).floor() as usize).max(lo).min(max);
+    if lo > min {
+        lut[min..lo].fill(value(lim.low));
+    }
+    for (v, o) in (lo..=hi).zip(&mut lut[lo..=hi]) {
+        *o = value(v as f64);
+    }
+    if hi < max {
+        lut[hi + 1..=max].fill(value(lim.high));
     }
 }
 
@@ -436,6 +454,36 @@ mod tests {
         adjust_int_to_u8(&f.as_view(), lim, &StretchConfig::default(), &mut s, &mut out);
         let expect: Vec<u8> = (0..=255).collect();
         assert_eq!(out.as_slice(), &expect[..]);
+    }
+
+    #[test]
+    fn the_lookup_table_equals_each_value_computed_for_every_rounding_and_gamma() {
+        let configs = [
+            StretchConfig::default(),
+            StretchConfig { rounding: StretchRounding::Direct, ..Default::default() },
+            StretchConfig { rounding: StretchRounding::OpenCv, ..Default::default() },
+            StretchConfig { gamma: 0.6, out_low: 0.1, out_high: 0.9, ..Default::default() },
+        ];
+        let limits = [
+            (5000.0, 5100.0),
+            (4990.0, 5300.0),
+            (5050.0, 5051.0),
+            (0.0, 65535.0),
+            (5200.0, 9000.0),
+            (5400.0, 5500.0),
+            (100.0, 200.0),
+        ];
+        let (min, max) = (5000usize, 5300usize);
+        for cfg in &configs {
+            for (low, high) in limits {
+                let lim = StretchLimits { low, high };
+                let mut lut = vec![7u8; 65536];
+                fill_lut(&mut lut, (min, max), lim, 65535.0, cfg);
+                for (v, &got) in lut.iter().enumerate().take(max + 1).skip(min) {
+                    assert_eq!(got, stretch_sample(v as f64, lim, 65535.0, cfg), "{cfg:?} {lim:?} at {v}");
+                }
+            }
+        }
     }
 
     #[test]
