@@ -130,24 +130,34 @@ fn gradient_row(src: &Frame<u8>, y: usize, s: &mut CannyScratch) {
     let at = (y + 1) * (w + 2) + 1..(y + 1) * (w + 2) + 1 + w;
     let (vs, vd) = (&s.vsum[..w + 2], &s.vdiff[..w + 2]);
     if s.norm == GradientNorm::L2 {
-        let magr = &mut s.mag[at];
-        for x in 0..w {
-            let gx = vs[x + 2] - vs[x];
-            let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
-            dxr[x] = gx;
-            dyr[x] = gy;
+        sobel_row(vs, vd, dxr, dyr, &mut s.mag[at], |gx, gy| {
             let (gx, gy) = (i32::from(gx), i32::from(gy));
-            magr[x] = gx * gx + gy * gy;
-        }
+            gx * gx + gy * gy
+        });
     } else {
-        let magr = &mut s.mag16[at];
-        for x in 0..w {
-            let gx = vs[x + 2] - vs[x];
-            let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
-            dxr[x] = gx;
-            dyr[x] = gy;
-            magr[x] = gx.abs() + gy.abs();
-        }
+        sobel_row(vs, vd, dxr, dyr, &mut s.mag16[at], |gx, gy| gx.abs() + gy.abs());
+    }
+}
+
+/// Finishes a Sobel row from the vertical sums and differences (each
+/// `w + 2` long, borders replicated): `dx`, `dy`, and `magnitude(dx, dy)`.
+#[inline(always)]
+fn sobel_row<M>(
+    vs: &[i16],
+    vd: &[i16],
+    dxr: &mut [i16],
+    dyr: &mut [i16],
+    magr: &mut [M],
+    magnitude: impl Fn(i16, i16) -> M,
+) {
+    let w = dxr.len();
+    let (vs, vd, dyr, magr) = (&vs[..w + 2], &vd[..w + 2], &mut dyr[..w], &mut magr[..w]);
+    for x in 0..w {
+        let gx = vs[x + 2] - vs[x];
+        let gy = vd[x] + 2 * vd[x + 1] + vd[x + 2];
+        dxr[x] = gx;
+        dyr[x] = gy;
+        magr[x] = magnitude(gx, gy);
     }
 }
 
