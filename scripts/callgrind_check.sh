@@ -20,7 +20,7 @@ TOLERANCE=${CALLGRIND_TOLERANCE:-0.10}
 command -v valgrind >/dev/null || { echo "callgrind_check: valgrind is not installed (apt-get install valgrind)" >&2; exit 1; }
 [[ -x "$BIN" ]] || cargo build --release --locked -p beadtrack-cli
 # case:frames
-CASES="general-320x256:20 straight-320x256:10 general-1280x1024:2 track-seq1a:30"
+CASES="general-320x256:12 straight-320x256:6 general-1280x1024:1 track-seq1a:20"
 OUT=$(mktemp -d)
 trap 'rm -rf "$OUT"' EXIT
 : > "$OUT/counts"

@@ -40,7 +40,13 @@ pub enum OpencvMode {
 Timings are single-threaded wall times per frame, median and min over --n
 frames. The pipeline is configs/opencv-bench.toml unless --config is given:
 the same stages and parameters as shared/bench/bench_opencv.py. OpenCV's
-figures for the general-mode stages are its total minus morph and houghp.")]
+figures for the general-mode stages are its total minus morph and houghp;
+straight mode is compared with its whole chain, HoughLinesP included.
+
+The output ends with issue #9's targets, each with its measured value and
+limit (the `targets` array in --json). The machine's load moves the times;
+compare ratios from one run, and see scripts/callgrind_check.sh for
+instruction counts, which do not move.")]
 pub struct BenchArgs {
     /// Sizes of the synthetic frames, WxH, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "320x256,640x512,1280x1024")]
@@ -82,8 +88,8 @@ pub struct BenchArgs {
     #[arg(long, value_delimiter = ',', default_value = "seq1a,seq2a,seq3")]
     tracking: Vec<String>,
     /// Controller cycles of the robot-link latency run (EGM and RSI against
-    /// their emulators on loopback, with a detection load on the other core);
-    /// 0 to skip.
+    /// their emulators on loopback, with closed-loop evaluation runs loading
+    /// both cores); 0 to skip.
     #[arg(long, default_value_t = 1250)]
     link_cycles: u64,
     /// Seeds per built-in scenario for the closed-loop evaluation timing

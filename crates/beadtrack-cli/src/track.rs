@@ -493,6 +493,12 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             stats.latency.p99_us,
             stats.latency.max_us
         );
+        if !stats.realtime && used.robot.realtime_priority > 0 {
+            tracing::warn!(
+                "link: the reply thread ran at normal priority (real-time priority needs root or CAP_SYS_NICE); \
+                 replies may wait for a scheduler time slice while the PC is busy"
+            );
+        }
     }
     let mut summary = summarise(&scenario, a.seed, job.tracker_kind, &job.sim, &steps, &outcome);
     summary.run_dir = Some(dir.display().to_string());
