@@ -166,15 +166,7 @@ fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
         let (stop, runs_done) = (stop.clone(), runs_done.clone());
         std::thread::spawn(move || -> Result<()> {
             let cfg = crate::track::JobConfig::load(None)?;
-            let scenarios: Vec<beadtrack_sim::Scenario> = beadtrack_sim::library::BUILT_IN
-                .iter()
-                .map(|(n, _)| beadtrack_sim::library::get(n))
-                .collect::<Result<_, _>>()?;
-            let jobs: Vec<(usize, u64, crate::track::TrackerArg)> = (0..scenarios.len())
-                .flat_map(|i| {
-                    [crate::track::TrackerArg::Thesis, crate::track::TrackerArg::Beadtrack].map(move |k| (i, 0, k))
-                })
-                .collect();
+            let (scenarios, jobs) = evaluation(1)?;
             while !stop.load(Ordering::Relaxed) {
                 crate::track::run_closed_loops(&scenarios, &cfg, &jobs, &stop, || {
                     runs_done.fetch_add(1, Ordering::Relaxed);
@@ -409,18 +401,26 @@ fn callgrind_case(case: &str, n: usize) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Wall time of every built-in scenario × `seeds` seeds × both trackers,
-/// closed loop, on all cores (what `beadtrack eval --seeds N` runs).
-fn time_eval(seeds: u64) -> Result<Value> {
-    use crate::track::{JobConfig, TrackerArg};
-    let cfg = JobConfig::load(None)?;
+/// The runs of `beadtrack eval --seeds N`: every built-in scenario, seeds
+/// `0..seeds`, both trackers.
+type EvalJobs = (Vec<beadtrack_sim::Scenario>, Vec<(usize, u64, crate::track::TrackerArg)>);
+fn evaluation(seeds: u64) -> Result<EvalJobs> {
+    use crate::track::TrackerArg;
     let scenarios: Vec<beadtrack_sim::Scenario> = beadtrack_sim::library::BUILT_IN
         .iter()
         .map(|(n, _)| beadtrack_sim::library::get(n))
         .collect::<Result<_, _>>()?;
-    let jobs: Vec<(usize, u64, TrackerArg)> = (0..scenarios.len())
+    let jobs = (0..scenarios.len())
         .flat_map(|i| (0..seeds).flat_map(move |s| [TrackerArg::Thesis, TrackerArg::Beadtrack].map(move |k| (i, s, k))))
         .collect();
+    Ok((scenarios, jobs))
+}
+
+/// Wall time of every built-in scenario × `seeds` seeds × both trackers,
+/// closed loop, on all cores (what `beadtrack eval --seeds N` runs).
+fn time_eval(seeds: u64) -> Result<Value> {
+    let cfg = crate::track::JobConfig::load(None)?;
+    let (scenarios, jobs) = evaluation(seeds)?;
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let t = Instant::now();
     let runs = crate::track::run_closed_loops(&scenarios, &cfg, &jobs, &cancel, || {})?;

@@ -208,7 +208,27 @@ fn straight_mode_reports_lines() {
 
 #[test]
 fn bench_json_has_a_results_array_with_every_stage() {
-    let out = beadtrack(&["bench", "--json", "--sizes", "64x48", "--n", "3", "--warmup", "1", "--opencv", "never"]);
+    // Small everywhere: one seed of the evaluation, a short link run.
+    let out = beadtrack(&[
+        "bench",
+        "--json",
+        "--sizes",
+        "64x48",
+        "--n",
+        "3",
+        "--warmup",
+        "1",
+        "--opencv",
+        "never",
+        "--render",
+        "",
+        "--tracking",
+        "seq1a",
+        "--eval-seeds",
+        "1",
+        "--link-cycles",
+        "100",
+    ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     let results = v["results"].as_array().unwrap();
@@ -220,8 +240,20 @@ fn bench_json_has_a_results_array_with_every_stage() {
         assert_eq!((total["width"].as_u64(), total["height"].as_u64()), (Some(64), Some(48)));
         let (med, min) = (total["median_ms"].as_f64().unwrap(), total["min_ms"].as_f64().unwrap());
         assert!(min > 0.0 && min <= med, "{total}");
+        assert!(total["ns_per_pixel"].as_f64().unwrap() > 0.0, "{total}");
     }
     assert!(results.iter().any(|r| r["stage"] == "median"));
+    // Issue #9's targets: each measured one has a value, a limit and a verdict.
+    let targets = v["targets"].as_array().unwrap();
+    let named = |part: &str| targets.iter().find(|t| t["target"].as_str().unwrap().contains(part)).cloned();
+    for part in ["tracker step", "peak resident memory", "closed-loop eval", "egm link", "rsi link"] {
+        let t = named(part).unwrap_or_else(|| panic!("no target {part:?} in {targets:?}"));
+        let (value, limit) = (t["value"].as_f64().unwrap(), t["limit"].as_f64().unwrap());
+        assert!(value.is_finite() && value > 0.0 && limit > 0.0, "{t}");
+        assert_eq!(t["met"].as_bool(), Some(value <= limit), "{t}");
+    }
+    assert_eq!(v["eval"]["runs"], 28, "14 scenarios x 1 seed x 2 trackers");
+    assert!(v["memory"]["peak_rss_mib"].as_f64().unwrap() > v["memory"]["rss_before_frames_mib"].as_f64().unwrap());
 }
 
 #[test]
