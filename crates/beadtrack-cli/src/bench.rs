@@ -214,22 +214,11 @@ fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
 /// The frames and poses come from one closed-loop beadtrack run; each pass
 /// replays them through a fresh tracker.
 fn time_tracking(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>> {
-    use crate::track::{JobConfig, TrackerArg, build_job, run_job};
+    use crate::track::{JobConfig, TrackerArg};
     let cfg = JobConfig::load(None)?;
     let mut out = Vec::new();
     for name in names.iter().filter(|n| !n.is_empty()) {
-        let sc = beadtrack_sim::library::get(name)?;
-        let mut job = build_job(sc, &cfg, 0, TrackerArg::Beadtrack)?;
-        let mut frames: Vec<(AnyFrame, beadtrack_core::Pose)> = Vec::new();
-        let cancel = std::sync::atomic::AtomicBool::new(false);
-        let _ = run_job(&mut job, &cancel, |step, frame, _| {
-            frames.push((frame.clone(), step.pose));
-            Ok(())
-        });
-        if frames.is_empty() {
-            bail!("{name}: the run took no frames");
-        }
-        let calibration = job.calibration.clone();
+        let (frames, calibration) = recorded_run(name, &cfg, usize::MAX)?;
         let mut core = Detector::new(TrackerArg::Thesis.detect_config(&cfg))?;
         let mut full = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
         let (mut t_core, mut t_bead, mut t_step) = (Vec::new(), Vec::new(), Vec::new());
@@ -356,23 +345,38 @@ fn callgrind_step(
     Ok(())
 }
 
+/// The frames and poses of a closed-loop beadtrack run of a built-in
+/// scenario (seed 0), at most `limit` of them, and the run's calibration.
+fn recorded_run(
+    name: &str,
+    cfg: &crate::track::JobConfig,
+    limit: usize,
+) -> Result<(Vec<(AnyFrame, beadtrack_core::Pose)>, beadtrack_track::Calibration)> {
+    use crate::track::{TrackerArg, build_job, run_job};
+    let mut job = build_job(beadtrack_sim::library::get(name)?, cfg, 0, TrackerArg::Beadtrack)?;
+    let mut frames = Vec::new();
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let _ = run_job(&mut job, &cancel, |step, frame, _| {
+        frames.push((frame.clone(), step.pose));
+        if frames.len() >= limit {
+            cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok(())
+    });
+    if frames.is_empty() {
+        bail!("{name}: the run took no frames");
+    }
+    Ok((frames, job.calibration.clone()))
+}
+
 /// Runs `n` frames of a callgrind case (see `BenchArgs::callgrind_case`).
 fn callgrind_case(case: &str, n: usize) -> Result<ExitCode> {
     if let Some(name) = case.strip_prefix("track-") {
-        use crate::track::{JobConfig, TrackerArg, build_job, run_job};
+        use crate::track::{JobConfig, TrackerArg};
         let cfg = JobConfig::load(None)?;
-        let mut job = build_job(beadtrack_sim::library::get(name)?, &cfg, 0, TrackerArg::Beadtrack)?;
-        let mut frames: Vec<(AnyFrame, beadtrack_core::Pose)> = Vec::new();
-        let cancel = std::sync::atomic::AtomicBool::new(false);
-        let _ = run_job(&mut job, &cancel, |step, frame, _| {
-            frames.push((frame.clone(), step.pose));
-            if frames.len() >= n {
-                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
-            }
-            Ok(())
-        });
+        let (frames, calibration) = recorded_run(name, &cfg, n)?;
         let mut det = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
-        let mut tracker = TrackerArg::Beadtrack.build(&cfg, job.calibration.clone());
+        let mut tracker = TrackerArg::Beadtrack.build(&cfg, calibration);
         for (frame, pose) in frames.iter().take(n) {
             callgrind_step(&mut det, tracker.as_mut(), frame, *pose)?;
         }

@@ -1,6 +1,7 @@
-//! Per-stage cost of detection on the bench frames, for profiling and the
-//! instruction-count check (`scripts/callgrind_check.sh` runs it under
-//! callgrind with collection switched on inside `Detector::detect_into`).
+//! Per-stage cost of detection on the bench frames, for profiling (`perf`,
+//! or callgrind with `--toggle-collect=*measured_frame*`) without building
+//! the CLI. The committed instruction-count check is
+//! `scripts/callgrind_check.sh`, on `beadtrack bench --callgrind-case`.
 //!
 //! `cargo run --release -p beadtrack-vision --example frame_cost -- [general|straight] [WxH] [frames]`
 #![allow(missing_docs)]
@@ -37,9 +38,6 @@ fn main() {
             *s += t * 1e3;
         }
     }
-    if std::env::var_os("CANNY").is_some() {
-        canny_breakdown(&mut det, &frames[0]);
-    }
     totals.sort_by(f64::total_cmp);
     let names = det.stage_times().named();
     for (s, (name, _)) in sums.iter().zip(names) {
@@ -53,38 +51,4 @@ fn main() {
 #[inline(never)]
 fn measured_frame(det: &mut Detector, frame: &AnyFrame, out: &mut BeadDetection) {
     det.detect_into(frame, out).expect("detect");
-}
-
-fn canny_breakdown(det: &mut Detector, frame: &AnyFrame) {
-    use beadtrack_vision::canny::{self, CannyParams, CannyScratch, GradientNorm, NmsTies};
-    det.detect_with_stages(frame).expect("detect");
-    let med = det.stage_images().median.clone();
-    let mut s = CannyScratch::default();
-    let mut e = beadtrack_core::Frame::default();
-    let p = CannyParams { low: 52.0, high: 131.0, norm: GradientNorm::L1, ties: NmsTies::OpenCv };
-    let n = 2000;
-    let t = Instant::now();
-    for _ in 0..n {
-        canny::gradient(&med, GradientNorm::L1, &mut s);
-    }
-    let g = t.elapsed().as_secs_f64() * 1e3 / n as f64;
-    let t = Instant::now();
-    for _ in 0..n {
-        canny::hysteresis(&mut s, p, &mut e);
-    }
-    let hy = t.elapsed().as_secs_f64() * 1e3 / n as f64;
-    let mut ext = Vec::new();
-    let t = Instant::now();
-    for _ in 0..n {
-        canny::canny_with_extremes(
-            &med,
-            (canny::HighThreshold::Magnitude(p.high), 0.4),
-            (p.norm, p.ties),
-            &mut s,
-            &mut e,
-            Some(&mut ext),
-        );
-    }
-    let fused = t.elapsed().as_secs_f64() * 1e3 / n as f64;
-    println!("gradient {g:.4} ms, nms+hysteresis {hy:.4} ms, canny_with_extremes {fused:.4} ms");
 }
