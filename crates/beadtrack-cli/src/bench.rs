@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use beadtrack_core::{AnyFrame, DetectionMode, Frame};
+use beadtrack_track::run::Step;
 use beadtrack_vision::{DetectConfig, Detector};
 use clap::{Args, ValueEnum};
 use serde_json::{Value, json};
@@ -223,19 +224,27 @@ fn time_tracking(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>
         let mut full = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
         let (mut t_core, mut t_bead, mut t_step) = (Vec::new(), Vec::new(), Vec::new());
         let mut k = 0usize;
+        // Detection and decision into reused memory, as in the closed loop
+        // (`beadtrack_track::run::process_frame`), timed apart.
+        let (mut core_out, mut step) = (Step::empty().detection, Step::empty());
         while t_core.len() < n {
             let mut tracker = TrackerArg::Beadtrack.build(&cfg, calibration.clone());
             for (frame, pose) in &frames {
                 let t = Instant::now();
-                let det = core.detect(frame)?;
+                core.detect_into(frame, &mut core_out)?;
                 let a = t.elapsed().as_secs_f64() * 1e3;
-                std::hint::black_box(det);
+                std::hint::black_box(&core_out);
                 let t = Instant::now();
-                let det = if tracker.needs_stages() { full.detect_with_stages(frame)? } else { full.detect(frame)? };
+                if tracker.needs_stages() {
+                    full.detect_with_stages_into(frame, &mut step.detection)?;
+                } else {
+                    full.detect_into(frame, &mut step.detection)?;
+                }
                 let mid = t.elapsed().as_secs_f64() * 1e3;
-                let d = tracker.decide(&det, full.stage_images(), frame.width(), frame.height(), *pose);
+                let (w, h) = (frame.width(), frame.height());
+                tracker.decide_into(&step.detection, full.stage_images(), w, h, *pose, &mut step.decision);
                 let b = t.elapsed().as_secs_f64() * 1e3;
-                std::hint::black_box(d);
+                std::hint::black_box(&step);
                 if k >= warmup && t_core.len() < n {
                     t_core.push(a);
                     t_bead.push(b);
@@ -339,9 +348,10 @@ fn callgrind_step(
     tracker: &mut dyn beadtrack_track::Tracker,
     frame: &AnyFrame,
     pose: beadtrack_core::Pose,
+    step: &mut Step,
 ) -> Result<()> {
-    let d = if tracker.needs_stages() { det.detect_with_stages(frame)? } else { det.detect(frame)? };
-    std::hint::black_box(tracker.decide(&d, det.stage_images(), frame.width(), frame.height(), pose));
+    beadtrack_track::run::process_frame(det, tracker, frame, pose, 0, step)?;
+    std::hint::black_box(step);
     Ok(())
 }
 
@@ -377,8 +387,9 @@ fn callgrind_case(case: &str, n: usize) -> Result<ExitCode> {
         let (frames, calibration) = recorded_run(name, &cfg, n)?;
         let mut det = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
         let mut tracker = TrackerArg::Beadtrack.build(&cfg, calibration);
+        let mut step = Step::empty();
         for (frame, pose) in frames.iter().take(n) {
-            callgrind_step(&mut det, tracker.as_mut(), frame, *pose)?;
+            callgrind_step(&mut det, tracker.as_mut(), frame, *pose, &mut step)?;
         }
         println!("{}", frames.len().min(n));
         return Ok(ExitCode::SUCCESS);

@@ -235,7 +235,10 @@ fn pick_frames(steps: &[Logged], n: usize) -> Vec<usize> {
     let len = steps.len();
     let mut pick = vec![0, len - 1];
     let notable: Vec<usize> = (0..len)
-        .filter(|&i| !steps[i].step.decision.rejected.is_empty() || steps[i].step.decision.action != "move")
+        .filter(|&i| {
+            !steps[i].step.decision.rejected.is_empty()
+                || steps[i].step.decision.action != beadtrack_track::Action::Move
+        })
         .collect();
     let room = n.saturating_sub(2) / 2;
     let stride = notable.len().div_ceil(room.max(1)).max(1);
@@ -527,7 +530,7 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
         for r in &d.rejected {
             notes.push(vec![k.clone(), "l:rejected".into(), format!("l:{r}")]);
         }
-        if d.action == "hold" || d.action == "search" {
+        if matches!(d.action, beadtrack_track::Action::Hold | beadtrack_track::Action::Search) {
             notes.push(vec![k.clone(), format!("l:{}", d.action), "l:".into()]);
         }
         if d.swapped {
@@ -777,9 +780,9 @@ mod tests {
         let mut steps: Vec<Logged> =
             (0..40).map(|_| Logged { step: step.clone(), truth: Value::Null, events: Vec::new() }).collect();
         for l in steps.iter_mut() {
-            l.step.decision.action = "move".into();
+            l.step.decision.action = beadtrack_track::Action::Move;
         }
-        steps[17].step.decision.action = "hold".into();
+        steps[17].step.decision.action = beadtrack_track::Action::Hold;
         let pick = pick_frames(&steps, 8);
         assert_eq!(pick.len(), 8, "{pick:?}");
         assert_eq!(pick[0], 0);

@@ -42,8 +42,9 @@ use beadtrack_vision::profile::{FeatureKind, ProfileScratch, features_into, samp
 use serde::{Deserialize, Serialize};
 
 use crate::calibration::Calibration;
-use crate::filter::{Arc, BeadFilter, FilterConfig, fit_arc};
-use crate::thesis::{Decision, StopReason};
+use crate::decision::{Action, Decision};
+use crate::filter::{Arc, ArcFit, BeadFilter, FilterConfig, FitScratch, fit_arc, fit_arc_into, median_in};
+use crate::thesis::StopReason;
 
 /// Which bead to follow when a profile crosses several.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
@@ -221,11 +222,21 @@ impl BeadConfig {
     }
 }
 
+/// What the tracker is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrackMode {
+    /// Following the bead.
+    Track,
+    /// Searching for a lost bead.
+    Search,
+}
+
 /// The tracker's state after a frame, for the run log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackState {
-    /// `"track"` or `"search"`.
-    pub mode: String,
+    /// Following the bead, or searching for it.
+    pub mode: TrackMode,
     /// Heading of the bead at the camera (degrees, workobject).
     pub heading_deg: f64,
     /// Curvature (1/mm, positive turning left).
@@ -253,7 +264,7 @@ struct Sample {
 }
 
 /// One frame read across the predicted axis.
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 struct Reading {
     samples: Vec<Sample>,
     /// Profiles taken inside the image.
@@ -263,6 +274,44 @@ struct Reading {
     width_rejected: usize,
     contrast_rejected: usize,
     steps: usize,
+}
+
+impl Reading {
+    /// Empty, keeping the memory of `samples`.
+    fn reset(&mut self) {
+        let mut samples = std::mem::take(&mut self.samples);
+        samples.clear();
+        *self = Reading { samples, ..Reading::default() };
+    }
+}
+
+/// Per-frame memory of [`BeadTracker::step_into`] beyond `read`'s, kept
+/// between frames so that a frame allocates nothing once warm (issue #9).
+#[derive(Debug, Clone, Default)]
+struct StepBuffers {
+    /// The reading along the prediction, and the one of an acquisition.
+    predicted: Reading,
+    acquired: Reading,
+    work: Work,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Work {
+    points: Vec<[f64; 2]>,
+    samples: Vec<Sample>,
+    along: Vec<f64>,
+    values: Vec<f64>,
+    fit: ArcFit,
+    fit_scratch: FitScratch,
+}
+
+impl Work {
+    /// The median of `f` over `samples`.
+    fn median_of(values: &mut Vec<f64>, samples: &[Sample], f: impl Fn(&Sample) -> f64) -> f64 {
+        values.clear();
+        values.extend(samples.iter().map(f));
+        if values.is_empty() { f64::NAN } else { median_in(values) }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -343,6 +392,10 @@ pub struct BeadTracker {
     line: Vec<f32>,
     /// Per-frame buffers of `read`, reused.
     read_buf: ReadBuffers,
+    /// Per-frame buffers of the step, reused.
+    bufs: StepBuffers,
+    /// The waypoints of the last search, kept for the next one's.
+    spare_waypoints: Vec<[f64; 2]>,
     images: usize,
     travelled_mm: f64,
     filter: Option<BeadFilter>,
@@ -368,8 +421,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    median_in(&mut v)
 }
 
 impl BeadTracker {
@@ -382,6 +434,8 @@ impl BeadTracker {
             profile: ProfileScratch::default(),
             line: Vec::new(),
             read_buf: ReadBuffers::default(),
+            bufs: StepBuffers::default(),
+            spare_waypoints: Vec::new(),
             images: 0,
             travelled_mm: 0.0,
             filter: None,
@@ -397,6 +451,33 @@ impl BeadTracker {
             last_pose: None,
             expected: [0.0, 0.0],
         }
+    }
+
+    /// Forgets the bead and the run, keeping the configuration, the
+    /// calibration, the initial heading and the memory of the per-frame
+    /// buffers: a cell that tracks bead after bead reuses one tracker.
+    pub fn reset(&mut self) {
+        let fresh = BeadTracker::new(self.cfg.clone(), self.calib.clone());
+        let (centerline, profile, line) =
+            (std::mem::take(&mut self.centerline), std::mem::take(&mut self.profile), std::mem::take(&mut self.line));
+        let (read_buf, bufs, mut pending) =
+            (std::mem::take(&mut self.read_buf), std::mem::take(&mut self.bufs), std::mem::take(&mut self.pending));
+        let mut spare_waypoints = std::mem::take(&mut self.spare_waypoints);
+        if let Some(s) = self.search.take() {
+            spare_waypoints = s.waypoints;
+        }
+        pending.clear();
+        *self = BeadTracker {
+            centerline,
+            profile,
+            line,
+            read_buf,
+            bufs,
+            pending,
+            spare_waypoints,
+            initial_heading_rad: self.initial_heading_rad,
+            ..fresh
+        };
     }
 
     /// Outside a search, true; during one, whether `r` holds bead beyond the
@@ -437,7 +518,8 @@ impl BeadTracker {
         arc: &Arc,
         filter: Option<&BeadFilter>,
         window_mm: f64,
-    ) -> Reading {
+        r: &mut Reading,
+    ) {
         let m = self.calib.mm_per_px;
         let slice_mm = self.cfg.slice_px * m;
         let width_px = self.width_mm / m;
@@ -446,7 +528,7 @@ impl BeadTracker {
         let ReadBuffers { features: found, ridges, slices, contrasts } = &mut self.read_buf;
         slices.clear();
         ridges.clear();
-        let mut r = Reading::default();
+        r.reset();
         // Slices along a circle stop half-way round it, either way.
         let k_abs = arc.curvature_per_mm.abs();
         let reach = if k_abs > 0.0 { reach.min(std::f64::consts::PI / k_abs) } else { reach };
@@ -523,13 +605,12 @@ impl BeadTracker {
                 r.samples.push(Sample { mm, px: view.to_px(mm), width_mm: wmm, contrast, top, base });
             }
         }
-        r
     }
 
     /// Finds the bead without a prediction: the mask's centreline, confirmed
     /// by profiles. `prefer` is a heading to keep (a search), else the bead's
     /// end nearest the border is ahead (the first frame).
-    fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>) -> Option<(Arc, Reading)> {
+    fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>, r: &mut Reading) -> Option<Arc> {
         let line = centerline(&stages.morph, self.cfg.slice_px, 2.0, 2.0, &mut self.centerline);
         if line.samples.len() < self.cfg.min_samples {
             return None;
@@ -571,31 +652,30 @@ impl BeadTracker {
             self.width_mm = mask_width;
             self.contrast = 0.0;
         }
-        let reading = self.read(&stages.median, view, &arc, None, 1.5 * self.width_mm.max(mask_width));
-        if reading.samples.len() < self.cfg.min_samples {
+        self.read(&stages.median, view, &arc, None, 1.5 * self.width_mm.max(mask_width), r);
+        if r.samples.len() < self.cfg.min_samples {
             (self.width_mm, self.contrast) = learned;
             return None;
         }
         if !learned.0.is_finite() {
-            self.width_mm = median(reading.samples.iter().map(|s| s.width_mm).collect());
-            self.contrast = median(reading.samples.iter().map(|s| s.contrast).collect());
+            self.width_mm = median(r.samples.iter().map(|s| s.width_mm).collect());
+            self.contrast = median(r.samples.iter().map(|s| s.contrast).collect());
         }
-        Some((arc, reading))
+        Some(arc)
     }
 
-    fn stop(&self, mut d: Decision, reason: StopReason) -> Decision {
-        d.action = "stop".into();
+    fn stop(&self, d: &mut Decision, reason: StopReason) {
+        d.action = Action::Stop;
         d.stop = Some(reason);
         d.command = Move::default();
         d.travelled_mm = self.travelled_mm;
-        d
     }
 
-    fn state(&self, mode: &str, view: &View) -> Option<TrackState> {
+    fn state(&self, mode: TrackMode, view: &View) -> Option<TrackState> {
         let f = self.filter.as_ref()?;
         let (s, _) = f.arc.locate([view.pose.x_mm, view.pose.y_mm]);
         Some(TrackState {
-            mode: mode.into(),
+            mode,
             heading_deg: f.arc.heading_at(s).to_degrees(),
             curvature_per_mm: f.arc.curvature_per_mm,
             lateral_sigma_mm: f.lateral_sigma_at(s),
@@ -637,10 +717,10 @@ impl BeadTracker {
         self.expected = [here[0] + sum[0], here[1] + sum[1]];
     }
 
-    fn go(&mut self, mut d: Decision, view: &View, to: [f64; 2]) -> Decision {
+    fn go(&mut self, d: &mut Decision, view: &View, to: [f64; 2]) {
         let mv = [to[0] - self.expected[0], to[1] - self.expected[1]];
         if !(mv[0].is_finite() && mv[1].is_finite()) {
-            d.rejected.push("the move is not finite".into());
+            d.rejected.push("the move is not finite");
             return self.stop(d, StopReason::NoBead);
         }
         if mv[0].hypot(mv[1]) > 1e-6 {
@@ -653,7 +733,6 @@ impl BeadTracker {
         let t = view.to_px(to);
         d.target_px = Some(t);
         d.offset_px = Some(t.sub(view.centre));
-        d
     }
 
     fn search_step(&self, view: &View) -> f64 {
@@ -667,8 +746,8 @@ impl BeadTracker {
     }
 
     /// No bead this frame: coast, spiral, return, stop.
-    fn lost(&mut self, mut d: Decision, view: &View, why: String) -> Decision {
-        d.rejected.push(why);
+    fn lost(&mut self, d: &mut Decision, view: &View, why: std::fmt::Arguments<'_>) {
+        d.rejected.push_fmt(why);
         d.confidence = Some(0.0);
         let here = [view.pose.x_mm, view.pose.y_mm];
         let Some(filter) = self.filter.as_ref() else { return self.stop(d, StopReason::NoBead) };
@@ -680,10 +759,11 @@ impl BeadTracker {
                 && (prev[0] - here[0]).hypot(prev[1] - here[1]) < step
             {
                 d.end_estimate_mm = Some(last_good);
-                d.rejected.push("lost again where the search began: the bead is lost".into());
+                d.rejected.push("lost again where the search began: the bead is lost");
                 return self.stop(d, StopReason::NoBead);
             }
-            let mut waypoints = Vec::new();
+            let mut waypoints = std::mem::take(&mut self.spare_waypoints);
+            waypoints.clear();
             let (s0, _) = filter.arc.locate(here);
             for s in multiples(step, self.cfg.max_coast_mm) {
                 waypoints.push(filter.arc.point_at(s0 + s));
@@ -712,27 +792,27 @@ impl BeadTracker {
             let frontier = self.frontier.unwrap_or(last_good);
             self.search = Some(Search { waypoints, next: 0, last_good, frontier, at_end: false });
         }
-        d.state = self.state("search", view);
+        d.state = self.state(TrackMode::Search, view);
         let search = self.search.as_mut().expect("set above");
         if search.next >= search.waypoints.len() {
             if search.at_end {
                 let end = search.last_good;
                 d.end_estimate_mm = Some(end);
-                d.rejected.push("nothing past the end: it is the end".into());
+                d.rejected.push("nothing past the end: it is the end");
                 return self.stop(d, StopReason::BeadEnd { end_mm: end });
             }
             d.end_estimate_mm = Some(search.last_good);
-            d.rejected.push("search exhausted: the bead is lost".into());
+            d.rejected.push("search exhausted: the bead is lost");
             return self.stop(d, StopReason::NoBead);
         }
         if !self.pending.is_empty() {
             // The robot has not reached the last waypoint yet.
-            d.action = "hold".into();
-            return d;
+            d.action = Action::Hold;
+            return;
         }
         let to = search.waypoints[search.next];
         search.next += 1;
-        d.action = "search".into();
+        d.action = Action::Search;
         self.go(d, view, to)
     }
 
@@ -745,19 +825,51 @@ impl BeadTracker {
         height: usize,
         pose: Pose,
     ) -> Decision {
+        let mut d = Decision::default();
+        self.step_into(det, stages, width, height, pose, &mut d);
+        d
+    }
+
+    /// [`BeadTracker::step`] into `d`, reusing its memory and the
+    /// tracker's: a frame that follows the bead allocates nothing once warm.
+    pub fn step_into(
+        &mut self,
+        det: &BeadDetection,
+        stages: &StageImages,
+        width: usize,
+        height: usize,
+        pose: Pose,
+        d: &mut Decision,
+    ) {
+        let mut bufs = std::mem::take(&mut self.bufs);
+        d.reset(Action::Move);
+        self.decide(det, stages, width, height, pose, d, &mut bufs);
+        self.bufs = bufs;
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn decide(
+        &mut self,
+        det: &BeadDetection,
+        stages: &StageImages,
+        width: usize,
+        height: usize,
+        pose: Pose,
+        d: &mut Decision,
+        bufs: &mut StepBuffers,
+    ) {
         self.images += 1;
-        let mut d = Decision::with_action("move");
         d.travelled_mm = self.travelled_mm;
         if self.images >= self.cfg.max_images {
             return self.stop(d, StopReason::MaxImages);
         }
         let (w, h) = (width as f64, height as f64);
         if !(pose.x_mm.is_finite() && pose.y_mm.is_finite() && pose.theta_deg.is_finite()) {
-            d.rejected.push("the robot's pose is not finite".into());
+            d.rejected.push("the robot's pose is not finite");
             return self.stop(d, StopReason::FrameError { message: "the robot's pose is not finite".into() });
         }
         if width == 0 || height == 0 {
-            d.rejected.push("an empty frame".into());
+            d.rejected.push("an empty frame");
             return self.stop(d, StopReason::FrameError { message: "an empty frame".into() });
         }
         self.settle([pose.x_mm, pose.y_mm]);
@@ -776,10 +888,11 @@ impl BeadTracker {
             || det.roi.width == 0
             || det.roi.height == 0
         {
-            return self.lost(d, &view, "no image to read".into());
+            return self.lost(d, &view, format_args!("no image to read"));
         }
         let here = [pose.x_mm, pose.y_mm];
         let m = self.calib.mm_per_px;
+        let StepBuffers { predicted: along_prediction, acquired: acquisition, work } = bufs;
         // Predict, then read along the prediction; acquire when there is none
         // or it finds nothing during a search.
         let mut predicted = self.filter.clone();
@@ -787,19 +900,20 @@ impl BeadTracker {
             let (ds, _) = f.arc.locate(here);
             f.advance(ds);
         }
-        let mut reading = None;
+        let mut reading: Option<(Arc, &Reading)> = None;
         let mut acquired = false;
         if let Some(f) = predicted.as_ref() {
             let arc = f.arc;
-            let r = self.read(&stages.median, &view, &arc, Some(f), self.window_mm());
+            let r = along_prediction;
+            self.read(&stages.median, &view, &arc, Some(f), self.window_mm(), r);
             if r.samples.len() >= self.cfg.min_samples {
-                if self.beyond_frontier(&arc, &r) {
+                if self.beyond_frontier(&arc, r) {
                     reading = Some((arc, r));
                 } else {
-                    d.rejected.push("no bead beyond the farthest seen along the prediction".into());
+                    d.rejected.push("no bead beyond the farthest seen along the prediction");
                 }
             } else {
-                d.rejected.push(format!(
+                d.rejected.push_fmt(format_args!(
                     "{} bead samples along the prediction ({} of the wrong width, {} too faint, {} single steps: plate edge or shadow border)",
                     r.samples.len(),
                     r.width_rejected,
@@ -810,25 +924,25 @@ impl BeadTracker {
         }
         if reading.is_none() && (self.filter.is_none() || self.search.is_some()) {
             let prefer = self.filter.as_ref().map(|f| f.arc.heading_rad).or(self.initial_heading_rad);
-            if let Some((arc, r)) = self.acquire(stages, &view, prefer) {
-                if self.beyond_frontier(&arc, &r) {
-                    reading = Some((arc, r));
+            if let Some(arc) = self.acquire(stages, &view, prefer, acquisition) {
+                if self.beyond_frontier(&arc, acquisition) {
+                    reading = Some((arc, acquisition));
                     acquired = true;
                 } else {
-                    d.rejected.push("the bead found is the one behind, not a way on".into());
+                    d.rejected.push("the bead found is the one behind, not a way on");
                 }
             }
         }
         let Some((arc, r)) = reading else {
             if self.filter.is_none() {
-                d.rejected.push("no bead to acquire in the first frame".into());
+                d.rejected.push("no bead to acquire in the first frame");
                 return self.stop(d, StopReason::NoBead);
             }
             self.filter = predicted;
-            return self.lost(d, &view, "no bead".into());
+            return self.lost(d, &view, format_args!("no bead"));
         };
         if r.width_rejected > 0 {
-            d.rejected.push(format!(
+            d.rejected.push_fmt(format_args!(
                 "{} ridges of width outside {:.2}..{:.2} mm",
                 r.width_rejected,
                 self.width_mm / self.cfg.width_tolerance,
@@ -836,36 +950,39 @@ impl BeadTracker {
             ));
         }
         if r.contrast_rejected > 0 {
-            d.rejected.push(format!(
+            d.rejected.push_fmt(format_args!(
                 "{} ridges fainter than {:.0} % of the bead's contrast",
                 r.contrast_rejected,
                 100.0 * self.cfg.contrast_fraction
             ));
         }
         if r.steps > 0 {
-            d.rejected.push(format!("{} single steps (plate edge or shadow border), not followed", r.steps));
+            d.rejected.push_fmt(format_args!("{} single steps (plate edge or shadow border), not followed", r.steps));
         }
         // Fit, with outliers out.
-        let pts: Vec<[f64; 2]> = r.samples.iter().map(|s| s.mm).collect();
+        let Work { points, samples, along, values, fit, fit_scratch } = work;
+        points.clear();
+        points.extend(r.samples.iter().map(|s| s.mm));
         let prior_k = arc.curvature_per_mm;
-        let Some(fit) = fit_arc(&arc, &pts, prior_k, self.cfg.filter.sample_sigma_mm, self.cfg.curvature_span_mm)
-        else {
+        let (sigma_mm, span_mm) = (self.cfg.filter.sample_sigma_mm, self.cfg.curvature_span_mm);
+        if !fit_arc_into(&arc, points, prior_k, sigma_mm, span_mm, fit_scratch, fit) {
             self.filter = predicted;
-            return self.lost(d, &view, "no arc fits the samples".into());
-        };
+            return self.lost(d, &view, format_args!("no arc fits the samples"));
+        }
         let outliers = fit.inliers.iter().filter(|k| !**k).count();
         if outliers > 0 {
-            d.rejected.push(format!("{outliers} samples off the fitted axis (outliers)"));
+            d.rejected.push_fmt(format_args!("{outliers} samples off the fitted axis (outliers)"));
         }
-        let samples: Vec<Sample> = r.samples.iter().zip(&fit.inliers).filter(|(_, k)| **k).map(|(s, _)| *s).collect();
+        samples.clear();
+        samples.extend(r.samples.iter().zip(&fit.inliers).filter(|(_, k)| **k).map(|(s, _)| *s));
         if samples.len() < self.cfg.min_samples {
             self.filter = predicted;
-            return self.lost(d, &view, format!("{} bead samples after outliers", samples.len()));
+            return self.lost(d, &view, format_args!("{} bead samples after outliers", samples.len()));
         }
         // Gate against the prediction.
         let mut filter = match (predicted, acquired) {
             (Some(f), false) => {
-                let inn = f.innovation(&fit);
+                let inn = f.innovation(fit);
                 let limit = (self.cfg.jump_sigma * inn.sigma_mm).max(self.cfg.jump_floor_mm);
                 if inn.lateral_mm.abs() > limit && self.rejected_in_row < self.cfg.max_rejected_frames {
                     self.rejected_in_row += 1;
@@ -873,31 +990,32 @@ impl BeadTracker {
                     return self.lost(
                         d,
                         &view,
-                        format!(
+                        format_args!(
                             "jump: the bead moved {:.2} mm from the prediction (limit {limit:.2} mm)",
                             inn.lateral_mm
                         ),
                     );
                 }
                 let mut f = f;
-                f.update(&fit);
+                f.update(fit);
                 f
             }
             _ => {
                 // A new track: the fit is the state.
                 let mut f = BeadFilter::new(self.cfg.filter, arc, [1.0, 0.2, 0.05]);
-                f.update(&fit);
+                f.update(fit);
                 f
             }
         };
         self.rejected_in_row = 0;
-        if self.search.take().is_some() {
-            d.rejected.push("bead recovered".into());
+        if let Some(s) = self.search.take() {
+            self.spare_waypoints = s.waypoints;
+            d.rejected.push("bead recovered");
         }
         // Learn width and contrast.
         let a = self.cfg.learn_rate;
-        self.width_mm += a * (median(samples.iter().map(|s| s.width_mm).collect()) - self.width_mm);
-        self.contrast += a * (median(samples.iter().map(|s| s.contrast).collect()) - self.contrast);
+        self.width_mm += a * (Work::median_of(values, samples, |s| s.width_mm) - self.width_mm);
+        self.contrast += a * (Work::median_of(values, samples, |s| s.contrast) - self.contrast);
         // The filtered arc about the camera.
         let (s_here, _) = filter.arc.locate(here);
         if s_here.abs() > 1e-9 {
@@ -909,14 +1027,17 @@ impl BeadTracker {
         let end_in_view = view_end - s_max >= self.cfg.end_confirm_mm;
         let lookahead = self.cfg.lookahead_fraction * w.min(h) * m;
         let end_s = end_in_view.then(|| {
-            self.tip(&stages.median, &view, &arc, &samples, s_max) - self.cfg.end_inset_widths * self.width_mm
+            let top = Work::median_of(values, samples, |s| s.top);
+            let base = Work::median_of(values, samples, |s| s.base);
+            self.tip(&stages.median, &view, &arc, 0.5 * (top + base), s_max) - self.cfg.end_inset_widths * self.width_mm
         });
         // Aim `lookahead` past the camera, never beyond what was seen, and
         // never over a gap: across one, aim at its far side. At the end, go
         // to it, even back. (A robot that lags L frames thus advances
         // lookahead / (L + 1) per frame, and its aim stays on what was seen.)
-        let mut along: Vec<f64> = samples.iter().map(|s| arc.locate(s.mm).0).collect();
-        along.sort_by(f64::total_cmp);
+        along.clear();
+        along.extend(samples.iter().map(|s| arc.locate(s.mm).0));
+        along.sort_unstable_by(f64::total_cmp);
         let goal = match end_s {
             Some(e) => lookahead.min(e),
             None => {
@@ -930,7 +1051,7 @@ impl BeadTracker {
         };
         let target = arc.point_at(goal);
         d.end_estimate_mm = end_s.map(|e| arc.point_at(e));
-        d.centerline_px = samples.iter().map(|s| s.px).collect();
+        d.centerline_px.extend(samples.iter().map(|s| s.px));
         d.first_image = self.filter.is_none();
         let sigma = filter.lateral_sigma_at(goal);
         let coverage = samples.len() as f64 / r.profiles.max(1) as f64;
@@ -938,27 +1059,28 @@ impl BeadTracker {
         self.frontier = Some(arc.point_at(s_max));
         self.filter = Some(filter);
         self.last_good = Some(here);
-        d.state = self.state("track", &view);
+        d.state = self.state(TrackMode::Track, &view);
         let mv = (target[0] - self.expected[0]).hypot(target[1] - self.expected[1]);
         if mv < self.cfg.min_increment_mm && !d.first_image {
             d.increment_mm = mv;
             if !self.pending.is_empty() {
                 // A lagging robot has not arrived yet: wait for it.
-                d.action = "hold".into();
-                return d;
+                d.action = Action::Hold;
+                return;
             }
             return match d.end_estimate_mm {
                 Some(e) if self.cfg.end_probe_mm > 0.0 => {
                     // Probe past the end, then come back to it.
                     let step = self.search_step(&view).min(self.cfg.end_probe_mm);
                     let (s_end, _) = arc.locate(e);
-                    let mut waypoints = Vec::new();
+                    let mut waypoints = std::mem::take(&mut self.spare_waypoints);
+                    waypoints.clear();
                     for k in multiples(step, self.cfg.end_probe_mm) {
                         waypoints.push(arc.point_at(s_end + k));
                     }
                     waypoints.push(e);
                     self.search = Some(Search { waypoints, next: 0, last_good: e, frontier: e, at_end: true });
-                    self.lost(d, &view, "end in view: probing past it".into())
+                    self.lost(d, &view, format_args!("end in view: probing past it"))
                 }
                 Some(e) => self.stop(d, StopReason::BeadEnd { end_mm: e }),
                 None => self.stop(d, StopReason::SmallIncrement { increment_mm: mv }),
@@ -968,12 +1090,9 @@ impl BeadTracker {
     }
 
     /// Arc length of the bead's tip: where the grey level along the axis
-    /// falls below half-way between the bead's top and the plate, past the
-    /// last sample.
-    fn tip(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, samples: &[Sample], s_max: f64) -> f64 {
-        let top = median(samples.iter().map(|s| s.top).collect());
-        let base = median(samples.iter().map(|s| s.base).collect());
-        let level = 0.5 * (top + base);
+    /// falls below `level` (half-way between the bead's top and the
+    /// plate), past the last sample.
+    fn tip(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, level: f64, s_max: f64) -> f64 {
         let m = self.calib.mm_per_px;
         let step = 0.25 * m;
         let mut s = s_max - self.width_mm;
@@ -1080,8 +1199,8 @@ mod tests {
         let ds = drive(&mut t, &mut pose, 200.0, |p| p.x_mm < 30.0, 80);
         let last = ds.last().unwrap();
         assert_eq!(last.stop, Some(StopReason::NoBead), "{last:?}");
-        let first_search = ds.iter().position(|d| d.action == "search").expect("searched");
-        let searches = ds.iter().filter(|d| d.action == "search").count();
+        let first_search = ds.iter().position(|d| d.action == Action::Search).expect("searched");
+        let searches = ds.iter().filter(|d| d.action == Action::Search).count();
         // Steps of a third of 25.6 mm: coasting 16 mm is 1 move, a spiral of
         // radius 16 mm is 1 ring of 8, then the return.
         assert_eq!(searches, 1 + 8 + 1, "{searches}");
@@ -1097,7 +1216,7 @@ mod tests {
         // A stretch from x = 30 to 40 mm where the camera sees nothing.
         let visible = |p: Pose| !(30.0..40.0).contains(&p.x_mm);
         let ds = drive(&mut t, &mut pose, 120.0, visible, 80);
-        assert!(ds.iter().any(|d| d.action == "search"));
+        assert!(ds.iter().any(|d| d.action == Action::Search));
         assert!(ds.iter().any(|d| d.rejected.iter().any(|r| r == "bead recovered")), "recovered");
         assert!(matches!(ds.last().unwrap().stop, Some(StopReason::BeadEnd { .. })));
         assert!((pose.x_mm - 120.0).abs() < 0.5 && (pose.y_mm - 50.0).abs() < 0.05, "{pose:?}");

@@ -122,6 +122,21 @@ impl Located {
         let dist = cu.hypot(cv);
         (angle * r.abs(), (r.abs() - dist) * r.signum())
     }
+
+    /// The signed distance of [`Located::locate`] alone, without its
+    /// `atan2` (the residual of [`fit_arc`], evaluated 7 times per point
+    /// and round). Same arithmetic, so the same bits.
+    fn lateral(&self, p: [f64; 2]) -> f64 {
+        let (t, n) = (self.t, self.n);
+        let q = [p[0] - self.arc.origin_mm[0], p[1] - self.arc.origin_mm[1]];
+        let (u, v) = (q[0] * t[0] + q[1] * t[1], q[0] * n[0] + q[1] * n[1]);
+        let k = self.arc.curvature_per_mm;
+        if k.abs() < 1e-9 {
+            return v;
+        }
+        let r = 1.0 / k;
+        (r.abs() - u.hypot(v - r)) * r.signum()
+    }
 }
 
 /// The arc `reference` shifted by `d` mm to its left, turned by `phi` rad
@@ -135,7 +150,7 @@ fn shifted(reference: &Arc, x: &Vector3<f64>) -> Located {
 /// A robust fit of an arc to `points` about `reference`: the shift, turn
 /// and curvature that make `reference` pass through the points, their
 /// covariance, and which points were kept.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ArcFit {
     /// `[d, φ, κ]` relative to the reference.
     pub state: Vector3<f64>,
@@ -145,6 +160,19 @@ pub struct ArcFit {
     pub inliers: Vec<bool>,
     /// Standard deviation of the kept points about the arc (mm).
     pub sigma_mm: f64,
+}
+
+/// Reusable memory of [`fit_arc_into`].
+#[derive(Debug, Clone, Default)]
+pub struct FitScratch {
+    values: Vec<f64>,
+    sorted: Vec<f64>,
+}
+
+/// The median (upper middle) of `v`, sorted in place; `v` is not empty.
+pub(crate) fn median_in(v: &mut [f64]) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 /// Fits the arc by Gauss-Newton on the exact distance to the arc. The first
@@ -161,12 +189,33 @@ pub fn fit_arc(
     min_sigma: f64,
     min_span_mm: f64,
 ) -> Option<ArcFit> {
+    let mut fit = ArcFit::default();
+    fit_arc_into(reference, points, prior_kappa, min_sigma, min_span_mm, &mut FitScratch::default(), &mut fit)
+        .then_some(fit)
+}
+
+/// [`fit_arc`] into `out`, reusing its memory and `scratch`: a tracker's
+/// frame loop allocates nothing here. False (and `out` unspecified) where
+/// [`fit_arc`] gives `None`.
+pub fn fit_arc_into(
+    reference: &Arc,
+    points: &[[f64; 2]],
+    prior_kappa: f64,
+    min_sigma: f64,
+    min_span_mm: f64,
+    scratch: &mut FitScratch,
+    out: &mut ArcFit,
+) -> bool {
     if points.len() < 3 {
-        return None;
+        return false;
     }
-    let along: Vec<f64> = points.iter().map(|&p| reference.locate(p).0).collect();
-    let span =
-        along.iter().copied().fold(f64::NEG_INFINITY, f64::max) - along.iter().copied().fold(f64::INFINITY, f64::min);
+    let FitScratch { values, sorted } = scratch;
+    let located = Located::new(*reference);
+    let (lo, hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &p| {
+        let s = located.locate(p).0;
+        (lo.min(s), hi.max(s))
+    });
+    let span = hi - lo;
     let free: usize = if span >= min_span_mm {
         3
     } else if span >= min_span_mm / 3.0 {
@@ -178,16 +227,19 @@ pub fn fit_arc(
     // Start from the points that agree with the reference: an outlier at the
     // end of the span would otherwise bend the first step.
     let at_x = shifted(reference, &x);
-    let r0: Vec<f64> = points.iter().map(|&p| at_x.locate(p).1).collect();
-    let mut sorted = r0.clone();
-    sorted.sort_by(f64::total_cmp);
-    let mid = sorted[sorted.len() / 2];
-    let mut spread: Vec<f64> = r0.iter().map(|r| (r - mid).abs()).collect();
-    spread.sort_by(f64::total_cmp);
-    let limit0 = 3.0 * (1.4826 * spread[spread.len() / 2]).max(min_sigma);
-    let mut inliers: Vec<bool> = r0.iter().map(|r| (r - mid).abs() <= limit0).collect();
+    values.clear();
+    values.extend(points.iter().map(|&p| at_x.lateral(p)));
+    sorted.clear();
+    sorted.extend_from_slice(values);
+    let mid = median_in(sorted);
+    sorted.clear();
+    sorted.extend(values.iter().map(|r| (r - mid).abs()));
+    let limit0 = 3.0 * (1.4826 * median_in(sorted)).max(min_sigma);
+    let inliers = &mut out.inliers;
+    inliers.clear();
+    inliers.extend(values.iter().map(|r| (r - mid).abs() <= limit0));
     if inliers.iter().filter(|k| **k).count() < 3 {
-        inliers = vec![true; points.len()];
+        inliers.iter_mut().for_each(|k| *k = true);
     }
     let mut sigma = min_sigma;
     let mut jtj = Matrix3::identity();
@@ -204,49 +256,53 @@ pub fn fit_arc(
             xm[c] -= h;
             (c, h, shifted(reference, &xp), shifted(reference, &xm))
         });
-        for (p, _) in points.iter().zip(&inliers).filter(|(_, k)| **k) {
-            let r = at_x.locate(*p).1;
+        for (p, _) in points.iter().zip(inliers.iter()).filter(|(_, k)| **k) {
+            let r = at_x.lateral(*p);
             let mut j = Vector3::zeros();
             for (c, h, plus, minus) in steps.iter().take(free) {
-                j[*c] = (plus.locate(*p).1 - minus.locate(*p).1) / (2.0 * h);
+                j[*c] = (plus.lateral(*p) - minus.lateral(*p)) / (2.0 * h);
             }
             a += j * j.transpose();
             b += j * r;
             kept += 1;
         }
         if kept < free + 1 {
-            return None;
+            return false;
         }
         for c in free..3 {
             a[(c, c)] = 1.0;
         }
-        let inv = a.try_inverse()?;
+        let Some(inv) = a.try_inverse() else { return false };
         // Gauss-Newton step: δ = -(JᵀJ)⁻¹ Jᵀ r.
         x -= inv * b;
         jtj = a;
         // Outliers: from the third round, by the median absolute residual.
         let at_x = shifted(reference, &x);
-        let res: Vec<f64> = points.iter().map(|&p| at_x.locate(p).1.abs()).collect();
-        let mut kept_res: Vec<f64> = res.iter().zip(&inliers).filter(|(_, k)| **k).map(|(r, _)| *r).collect();
-        kept_res.sort_by(f64::total_cmp);
-        let mad = kept_res[kept_res.len() / 2];
+        values.clear();
+        values.extend(points.iter().map(|&p| at_x.lateral(p).abs()));
+        sorted.clear();
+        sorted.extend(values.iter().zip(inliers.iter()).filter(|(_, k)| **k).map(|(r, _)| *r));
+        let mad = median_in(sorted);
         sigma = (1.4826 * mad).max(min_sigma);
         if round >= 1 {
             let limit = 3.0 * sigma;
-            for (k, r) in inliers.iter_mut().zip(&res) {
+            for (k, r) in inliers.iter_mut().zip(values.iter()) {
                 *k = *r <= limit;
             }
         }
         if !x.iter().all(|v| v.is_finite()) {
-            return None;
+            return false;
         }
     }
-    let inv = jtj.try_inverse()?;
+    let Some(inv) = jtj.try_inverse() else { return false };
     let mut covariance = inv * (sigma * sigma);
     for c in free..3 {
         covariance[(c, c)] = 1e6;
     }
-    Some(ArcFit { state: x, covariance, inliers, sigma_mm: sigma })
+    out.state = x;
+    out.covariance = covariance;
+    out.sigma_mm = sigma;
+    true
 }
 
 /// The filter.

@@ -4,6 +4,7 @@
 //! - [`calibration`]: pixels ↔ millimetres and image ↔ workobject axes
 //!   (thesis sections 1.2 and 3.2), from lines of known length or from point
 //!   correspondences;
+//! - [`decision`]: what a tracker decides for one frame, refilled in place;
 //! - [`thesis`]: the thesis's push tracker (sections 4.2.3 and 4.2.4): the
 //!   first-image rule, the target at the middle of side 1-2, the red-zone
 //!   trap, and the stop rules;
@@ -22,6 +23,7 @@
 
 pub mod bead;
 pub mod calibration;
+pub mod decision;
 pub mod filter;
 pub mod measure;
 pub mod run;
@@ -29,5 +31,6 @@ pub mod thesis;
 
 pub use bead::{BeadConfig, BeadPolicy, BeadTracker};
 pub use calibration::{Calibration, CalibrationError};
+pub use decision::{Action, Decision, Notes};
 pub use run::Tracker;
-pub use thesis::{Decision, StopReason, ThesisTracker, TrackerConfig};
+pub use thesis::{StopReason, ThesisTracker, TrackerConfig};

@@ -8,8 +8,9 @@ use beadtrack_core::{AnyFrame, BeadDetection, Pose, RobotLink};
 use beadtrack_vision::{Detector, StageImages};
 use serde::{Deserialize, Serialize};
 
-use crate::bead::BeadTracker;
-use crate::thesis::{Decision, StopReason, ThesisTracker};
+use crate::bead::{BeadTracker, TrackMode};
+use crate::decision::Decision;
+use crate::thesis::{StopReason, ThesisTracker};
 
 /// A tracker: one decision per frame.
 pub trait Tracker {
@@ -18,30 +19,22 @@ pub trait Tracker {
     fn needs_stages(&self) -> bool {
         false
     }
-    /// Decides on one frame of `width × height` pixels taken at `pose`;
-    /// `stages` are the detector's images of the crop `det.roi`: `stretch`
-    /// and `median` are always this frame's, the others only when
-    /// [`Tracker::needs_stages`] was true.
-    fn decide(
+    /// Decides on one frame of `width × height` pixels taken at `pose`,
+    /// into `out` (whose memory is reused: a steady-state frame allocates
+    /// nothing, `tests/alloc.rs` counts); `stages` are the detector's
+    /// images of the crop `det.roi`: `stretch` and `median` are always this
+    /// frame's, the others only when [`Tracker::needs_stages`] was true.
+    fn decide_into(
         &mut self,
         det: &BeadDetection,
         stages: &StageImages,
         width: usize,
         height: usize,
         pose: Pose,
-    ) -> Decision;
-}
+        out: &mut Decision,
+    );
 
-impl Tracker for ThesisTracker {
-    fn decide(&mut self, det: &BeadDetection, _: &StageImages, width: usize, height: usize, pose: Pose) -> Decision {
-        self.step(det, width, height, pose)
-    }
-}
-
-impl Tracker for BeadTracker {
-    fn needs_stages(&self) -> bool {
-        self.acquiring()
-    }
+    /// [`Tracker::decide_into`] a new decision.
     fn decide(
         &mut self,
         det: &BeadDetection,
@@ -50,7 +43,40 @@ impl Tracker for BeadTracker {
         height: usize,
         pose: Pose,
     ) -> Decision {
-        self.step(det, stages, width, height, pose)
+        let mut d = Decision::default();
+        self.decide_into(det, stages, width, height, pose, &mut d);
+        d
+    }
+}
+
+impl Tracker for ThesisTracker {
+    fn decide_into(
+        &mut self,
+        det: &BeadDetection,
+        _: &StageImages,
+        width: usize,
+        height: usize,
+        pose: Pose,
+        out: &mut Decision,
+    ) {
+        self.step_into(det, width, height, pose, out);
+    }
+}
+
+impl Tracker for BeadTracker {
+    fn needs_stages(&self) -> bool {
+        self.acquiring()
+    }
+    fn decide_into(
+        &mut self,
+        det: &BeadDetection,
+        stages: &StageImages,
+        width: usize,
+        height: usize,
+        pose: Pose,
+        out: &mut Decision,
+    ) {
+        self.step_into(det, stages, width, height, pose, out);
     }
 }
 
@@ -77,6 +103,54 @@ pub struct Step {
     pub decision: Decision,
 }
 
+impl Step {
+    /// A step before any frame, to be filled by [`process_frame`].
+    pub fn empty() -> Step {
+        Step {
+            index: 0,
+            pose: Pose::default(),
+            width: 0,
+            height: 0,
+            detection: BeadDetection::not_found(
+                beadtrack_core::DetectionMode::General,
+                beadtrack_core::Roi { x: 0, y: 0, width: 0, height: 0 },
+                beadtrack_core::NoBeadReason::ConstantFrame,
+            ),
+            decision: Decision::default(),
+        }
+    }
+}
+
+/// One frame through `detector` and `tracker`, into `step`, reusing its
+/// memory: the detection (with every stage image when the tracker needs
+/// them) and the decision. A frame that follows the bead allocates nothing
+/// once warm (`tests/alloc.rs` counts). On a detection error `step` keeps
+/// the previous decision and the error is returned.
+pub fn process_frame(
+    detector: &mut Detector,
+    tracker: &mut dyn Tracker,
+    frame: &AnyFrame,
+    pose: Pose,
+    index: u64,
+    step: &mut Step,
+) -> Result<(), beadtrack_vision::DetectError> {
+    if tracker.needs_stages() {
+        detector.detect_with_stages_into(frame, &mut step.detection)?;
+    } else {
+        detector.detect_into(frame, &mut step.detection)?;
+    }
+    (step.index, step.pose, step.width, step.height) = (index, pose, frame.width(), frame.height());
+    tracker.decide_into(
+        &step.detection,
+        detector.stage_images(),
+        frame.width(),
+        frame.height(),
+        pose,
+        &mut step.decision,
+    );
+    Ok(())
+}
+
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Outcome {
@@ -98,6 +172,8 @@ pub fn run_loop<S: FrameSource, R: RobotLink + ?Sized>(
     mut record: impl FnMut(&Step, &AnyFrame) -> Result<(), String>,
 ) -> Outcome {
     let mut index = 0u64;
+    // One step, refilled every frame: detection and decision reuse their memory.
+    let mut step = Step::empty();
     loop {
         let end = |stop: StopReason, frames: u64| Outcome { stop, frames };
         if cancel.load(Ordering::Relaxed) {
@@ -111,26 +187,22 @@ pub fn run_loop<S: FrameSource, R: RobotLink + ?Sized>(
             Ok(f) => f,
             Err(message) => return end(StopReason::FrameError { message }, index),
         };
-        let found = if tracker.needs_stages() { detector.detect_with_stages(&frame) } else { detector.detect(&frame) };
-        let detection = match found {
-            Ok(d) => d,
-            Err(e) => return end(StopReason::FrameError { message: e.to_string() }, index),
-        };
-        let decision = tracker.decide(&detection, detector.stage_images(), frame.width(), frame.height(), pose);
-        let step = Step { index, pose, width: frame.width(), height: frame.height(), detection, decision };
+        if let Err(e) = process_frame(detector, tracker, &frame, pose, index, &mut step) {
+            return end(StopReason::FrameError { message: e.to_string() }, index);
+        }
         if let Err(message) = record(&step, &frame) {
             return end(StopReason::FrameError { message: format!("recording: {message}") }, index + 1);
         }
         index += 1;
         if let Some(s) = &step.decision.state
-            && s.mode == "track"
+            && s.mode == TrackMode::Track
         {
             robot.bead_axis(s.axis_mm, s.heading_deg);
         }
-        if let Some(stop) = step.decision.stop {
+        if let Some(stop) = step.decision.stop.take() {
             return end(stop, index);
         }
-        if (step.decision.action == "move" || step.decision.action == "search")
+        if step.decision.action.sends()
             && let Err(e) = robot.send_move(step.decision.command)
         {
             return end(StopReason::RobotRefused { message: e.to_string() }, index);

@@ -26,6 +26,7 @@ use beadtrack_core::{BeadDetection, Move, OrientedRect, Point2, Pose};
 use serde::{Deserialize, Serialize};
 
 use crate::calibration::Calibration;
+use crate::decision::{Action, Decision};
 
 /// Parameters of the thesis tracker.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
@@ -155,84 +156,6 @@ impl StopReason {
     }
 }
 
-/// What the tracker decided for one frame, with everything that led to it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Decision {
-    /// `"move"`; `"hold"` (send nothing this frame: the thesis tracker saw
-    /// no bead and retries, the beadtrack tracker waits for a lagging
-    /// robot); `"search"` (beadtrack: a lost-bead search move, sent like a
-    /// move); or `"stop"`.
-    pub action: String,
-    /// The move to send (zero for hold and stop).
-    pub command: Move,
-    /// Why tracking stops, for `"stop"`.
-    pub stop: Option<StopReason>,
-    /// The rectangle after ordering and any swap, in full-frame pixels.
-    pub rect_px: Option<[Point2; 4]>,
-    /// The target (middle of side 1-2), full-frame pixels.
-    pub target_px: Option<Point2>,
-    /// Target minus image centre (px).
-    pub offset_px: Option<Point2>,
-    /// The move's length (mm).
-    pub increment_mm: f64,
-    /// The first-image rule chose side 1-2.
-    pub first_image: bool,
-    /// The red zone in this frame (full-frame pixels), empty on the first frame.
-    pub red_zone_px: Vec<Point2>,
-    /// The target pointed into the red zone and the sides were swapped.
-    pub swapped: bool,
-    /// Length travelled after this move (mm).
-    pub travelled_mm: f64,
-    /// Centreline samples used (full-frame pixels); `beadtrack` tracker only.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub centerline_px: Vec<Point2>,
-    /// Samples or detections rejected, each with its reason.
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub rejected: Vec<String>,
-    /// Confidence in this frame's estimate, 0..1; `beadtrack` tracker only.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub confidence: Option<f64>,
-    /// Where the bead ends (workobject mm), once seen.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub end_estimate_mm: Option<[f64; 2]>,
-    /// The filtered bead state after this frame; `beadtrack` tracker only.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub state: Option<crate::bead::TrackState>,
-}
-
-impl Decision {
-    fn blank(action: &str) -> Decision {
-        Decision {
-            action: action.into(),
-            command: Move::default(),
-            stop: None,
-            rect_px: None,
-            target_px: None,
-            offset_px: None,
-            increment_mm: 0.0,
-            first_image: false,
-            red_zone_px: Vec::new(),
-            swapped: false,
-            travelled_mm: 0.0,
-            centerline_px: Vec::new(),
-            rejected: Vec::new(),
-            confidence: None,
-            end_estimate_mm: None,
-            state: None,
-        }
-    }
-
-    /// An empty decision with an action, for other trackers.
-    pub fn with_action(action: &str) -> Decision {
-        Decision::blank(action)
-    }
-
-    /// True when tracking ends here.
-    pub fn is_stop(&self) -> bool {
-        self.stop.is_some()
-    }
-}
-
 /// The thesis tracker's state.
 #[derive(Debug, Clone)]
 pub struct ThesisTracker {
@@ -243,6 +166,8 @@ pub struct ThesisTracker {
     travelled_mm: f64,
     /// The previous rectangle's vertices in workobject mm.
     previous: Option<[[f64; 2]; 4]>,
+    /// Scratch of the red zone's clip.
+    clip: Vec<Point2>,
 }
 
 fn point_in_polygon(p: Point2, poly: &[Point2]) -> bool {
@@ -257,14 +182,18 @@ fn point_in_polygon(p: Point2, poly: &[Point2]) -> bool {
     inside
 }
 
-/// Sutherland–Hodgman clip of a polygon to the image rectangle.
-fn clip_to_image(poly: &[Point2], w: f64, h: f64) -> Vec<Point2> {
-    let mut out = poly.to_vec();
+/// Sutherland–Hodgman clip of a polygon to the image rectangle, into
+/// `out`; `tmp` is scratch.
+fn clip_to_image(poly: &[Point2], w: f64, h: f64, tmp: &mut Vec<Point2>, out: &mut Vec<Point2>) {
+    out.clear();
+    out.extend_from_slice(poly);
     /// Signed distance inside one image edge, and that edge's coordinate.
     type Edge = (fn(Point2, f64) -> f64, f64);
     let edges: [Edge; 4] = [(|p, _| p.x, 0.0), (|p, w| w - p.x, w), (|p, _| p.y, 0.0), (|p, h| h - p.y, h)];
     for (dist, lim) in edges {
-        let input = std::mem::take(&mut out);
+        std::mem::swap(tmp, out);
+        out.clear();
+        let input = &*tmp;
         let n = input.len();
         for i in 0..n {
             let (a, b) = (input[i], input[(i + 1) % n]);
@@ -278,7 +207,6 @@ fn clip_to_image(poly: &[Point2], w: f64, h: f64) -> Vec<Point2> {
             }
         }
     }
-    out
 }
 
 /// The short side nearest the image border becomes side 1-2.
@@ -290,7 +218,14 @@ fn nearest_border_first(r: OrientedRect, w: f64, h: f64) -> OrientedRect {
 impl ThesisTracker {
     /// A tracker; the configuration and calibration must be valid.
     pub fn new(cfg: TrackerConfig, calib: Calibration) -> ThesisTracker {
-        ThesisTracker { cfg, calib, images: 0, misses: 0, travelled_mm: 0.0, previous: None }
+        ThesisTracker { cfg, calib, images: 0, misses: 0, travelled_mm: 0.0, previous: None, clip: Vec::new() }
+    }
+
+    /// Forgets the run, keeping the configuration, the calibration and the
+    /// memory of the red zone's clip.
+    pub fn reset(&mut self) {
+        let clip = std::mem::take(&mut self.clip);
+        *self = ThesisTracker { clip, ..ThesisTracker::new(self.cfg.clone(), self.calib.clone()) };
     }
 
     /// The configuration.
@@ -305,6 +240,13 @@ impl ThesisTracker {
 
     /// Decides on one frame of `width × height` pixels taken at `pose`.
     pub fn step(&mut self, det: &BeadDetection, width: usize, height: usize, pose: Pose) -> Decision {
+        let mut d = Decision::default();
+        self.step_into(det, width, height, pose, &mut d);
+        d
+    }
+
+    /// [`ThesisTracker::step`] into `d`, reusing its memory.
+    pub fn step_into(&mut self, det: &BeadDetection, width: usize, height: usize, pose: Pose, d: &mut Decision) {
         self.images += 1;
         let (w, h) = (width as f64, height as f64);
         let centre = Point2::new((w - 1.0) / 2.0, (h - 1.0) / 2.0);
@@ -312,20 +254,20 @@ impl ThesisTracker {
             (true, Some(r)) => r.translated(Point2::new(det.roi.x as f64, det.roi.y as f64)),
             _ => {
                 self.misses += 1;
-                let mut d = Decision::blank("hold");
+                d.reset(Action::Hold);
                 d.travelled_mm = self.travelled_mm;
                 if self.misses >= self.cfg.max_misses.max(1) {
-                    d.action = "stop".into();
+                    d.action = Action::Stop;
                     d.stop = Some(StopReason::NoBead);
                 } else if self.images >= self.cfg.max_images {
-                    d.action = "stop".into();
+                    d.action = Action::Stop;
                     d.stop = Some(StopReason::MaxImages);
                 }
-                return d;
+                return;
             }
         };
         self.misses = 0;
-        let mut d = Decision::blank("move");
+        d.reset(Action::Move);
         let mut r = rect;
         match self.previous {
             None => {
@@ -344,7 +286,7 @@ impl ThesisTracker {
                 if n > 0.0 {
                     let far = back.scale(4.0 * (w + h) / n);
                     let zone = [p1, mid3, p1.add(far), p2.add(far), mid4, p2];
-                    d.red_zone_px = clip_to_image(&zone, w - 1.0, h - 1.0);
+                    clip_to_image(&zone, w - 1.0, h - 1.0, &mut self.clip, &mut d.red_zone_px);
                     let dir = r.mid_12().sub(centre);
                     let len = dir.norm();
                     if len > 0.0 {
@@ -387,15 +329,14 @@ impl ThesisTracker {
             None
         };
         if let Some(s) = stop {
-            d.action = "stop".into();
+            d.action = Action::Stop;
             d.stop = Some(s);
             d.travelled_mm = self.travelled_mm;
-            return d;
+            return;
         }
         self.travelled_mm += increment;
         d.travelled_mm = self.travelled_mm;
         d.command = Move::new(mv[0], mv[1], dtheta);
-        d
     }
 }
 
@@ -502,8 +443,8 @@ mod tests {
         let mut t = tracker();
         let none = BeadDetection::not_found(DetectionMode::General, Roi::full(W, H), NoBeadReason::ConstantFrame);
         let p = Pose::new(100.0, 50.0, 0.0);
-        assert_eq!(t.step(&none, W, H, p).action, "hold");
-        assert_eq!(t.step(&none, W, H, p).action, "hold");
+        assert_eq!(t.step(&none, W, H, p).action, Action::Hold);
+        assert_eq!(t.step(&none, W, H, p).action, Action::Hold);
         assert_eq!(t.step(&none, W, H, p).stop, Some(StopReason::NoBead));
     }
 
@@ -533,7 +474,9 @@ mod tests {
     fn clipping_keeps_the_zone_inside_the_image() {
         let zone =
             [Point2::new(-50.0, 10.0), Point2::new(100.0, 10.0), Point2::new(100.0, 400.0), Point2::new(-50.0, 400.0)];
-        let c = clip_to_image(&zone, 319.0, 255.0);
+        let mut c = vec![Point2::new(7.0, 7.0)];
+        clip_to_image(&zone, 319.0, 255.0, &mut Vec::new(), &mut c);
+        assert_eq!(c.len(), 4, "{c:?}");
         assert!(c.iter().all(|p| (0.0..=319.0).contains(&p.x) && (0.0..=255.0).contains(&p.y)), "{c:?}");
         assert!(point_in_polygon(Point2::new(50.0, 100.0), &c));
         assert!(!point_in_polygon(Point2::new(150.0, 100.0), &c));

@@ -72,13 +72,19 @@ fn a_10_mm_gap_longer_than_the_view_is_searched_across_and_the_bead_recovered() 
     assert_eq!(last.bead, 1, "ends on the second bead");
     assert!(last.distance_to_end_mm < 2.0, "stops {:.2} mm from the end", last.distance_to_end_mm);
     let recovered = steps.iter().any(|(s, _)| s.decision.rejected.iter().any(|r| r == "bead recovered"));
-    let probed = steps.iter().any(|(s, _)| s.decision.action == "search");
+    let probed = steps.iter().any(|(s, _)| s.decision.action == beadtrack_track::Action::Search);
     assert!(probed && recovered, "the log records the search and the recovery");
     // Off the axis only where a search move took it (over the gap).
     for w in steps.windows(2) {
         let ((before, _), (s, t)) = (&w[0], &w[1]);
         if t.offset_mm >= 1.5 {
-            assert_eq!(before.decision.action, "search", "frame {} is {:.2} mm off", s.index, t.offset_mm);
+            assert_eq!(
+                before.decision.action,
+                beadtrack_track::Action::Search,
+                "frame {} is {:.2} mm off",
+                s.index,
+                t.offset_mm
+            );
         }
     }
 }

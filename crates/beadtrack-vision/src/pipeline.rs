@@ -249,8 +249,17 @@ impl Detector {
     /// (`tests/alloc.rs` counts). On an error `out` reads as no bead
     /// (`found` false, no hull, no rectangle), so a stale result cannot pass.
     pub fn detect_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
+        self.detect_any_into(frame, false, out)
+    }
+
+    /// [`Detector::detect_with_stages`] into `out`, as [`Detector::detect_into`].
+    pub fn detect_with_stages_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
+        self.detect_any_into(frame, true, out)
+    }
+
+    fn detect_any_into(&mut self, frame: &AnyFrame, stages: bool, out: &mut BeadDetection) -> Result<(), DetectError> {
         let reused = Reused { hull: std::mem::take(&mut out.hull), lines: std::mem::take(&mut out.lines) };
-        match self.detect_any(frame, false, reused) {
+        match self.detect_any(frame, stages, reused) {
             Ok(d) => {
                 *out = d;
                 Ok(())
