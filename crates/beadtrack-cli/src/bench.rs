@@ -224,8 +224,8 @@ fn time_tracking(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>
         let mut full = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
         let (mut t_core, mut t_bead, mut t_step) = (Vec::new(), Vec::new(), Vec::new());
         let mut k = 0usize;
-        // Detection and decision into reused memory, as in the closed loop
-        // (`beadtrack_track::run::process_frame`), timed apart.
+        // Detection (as much as the tracker asks for) and decision into
+        // reused memory, as in the closed loop (`run::process_frame`), timed apart.
         let (mut core_out, mut step) = (Step::empty().detection, Step::empty());
         while t_core.len() < n {
             let mut tracker = TrackerArg::Beadtrack.build(&cfg, calibration.clone());
@@ -235,11 +235,7 @@ fn time_tracking(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>
                 let a = t.elapsed().as_secs_f64() * 1e3;
                 std::hint::black_box(&core_out);
                 let t = Instant::now();
-                if tracker.needs_stages() {
-                    full.detect_with_stages_into(frame, &mut step.detection)?;
-                } else {
-                    full.detect_into(frame, &mut step.detection)?;
-                }
+                beadtrack_track::run::detect_for(&mut full, tracker.as_ref(), frame, &mut step.detection)?;
                 let mid = t.elapsed().as_secs_f64() * 1e3;
                 let (w, h) = (frame.width(), frame.height());
                 tracker.decide_into(&step.detection, full.stage_images(), w, h, *pose, &mut step.decision);
@@ -825,7 +821,7 @@ fn targets(
     }
     out.push(json!({
         "target": "heap allocations per frame in steady state",
-        "measured_by": "cargo test -p beadtrack-vision --test alloc",
+        "measured_by": "cargo test -p beadtrack-vision --test alloc (detection) and -p beadtrack-track --test alloc (tracking)",
     }));
     out
 }

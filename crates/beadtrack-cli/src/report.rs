@@ -523,7 +523,7 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
     for l in &steps {
         let d = &l.step.decision;
         let k = l.step.index.to_string();
-        if !l.step.detection.found {
+        if !l.step.detection.found && l.step.detection.no_bead != Some(beadtrack_core::NoBeadReason::NotComputed) {
             let why = l.step.detection.no_bead.map(|r| r.to_string()).unwrap_or_default();
             notes.push(vec![k.clone(), "l:no bead".into(), format!("l:{why}")]);
         }

@@ -49,6 +49,10 @@ pub enum NoBeadReason {
     NoLines,
     /// The fitted rectangle is degenerate (all edge points on one line).
     DegenerateShape,
+    /// Only the crop, stretch and median filter ran: the tracker reads the
+    /// bead from the median image itself (the beadtrack tracker while it
+    /// follows the bead), so Otsu, Canny and the geometry were not computed.
+    NotComputed,
 }
 
 impl std::fmt::Display for NoBeadReason {
@@ -63,6 +67,7 @@ impl std::fmt::Display for NoBeadReason {
             }
             NoBeadReason::NoLines => write!(f, "no Hough line"),
             NoBeadReason::DegenerateShape => write!(f, "degenerate shape (edge points on one line)"),
+            NoBeadReason::NotComputed => write!(f, "not computed (the tracker reads the median image)"),
         }
     }
 }

@@ -123,6 +123,12 @@ pub struct BeadConfig {
     /// Background flattening of the bead mask used to acquire the bead (px);
     /// it replaces `detect.otsu.flatten_radius_px` for this tracker. 0 = off.
     pub flatten_radius_px: usize,
+    /// Also run the thesis's detection (Otsu, morphology, Canny, hull and
+    /// rectangle) on the frames that follow the bead, for the run log. The
+    /// tracker reads those frames from the median image and never uses it;
+    /// off, they cost about half as much (only crop, stretch and median
+    /// run), and their logged detection reads `not_computed`.
+    pub detect_every_frame: bool,
     /// Noise levels of the filter.
     pub filter: FilterConfig,
 }
@@ -155,6 +161,7 @@ impl Default for BeadConfig {
             max_lag_frames: 5,
             max_images: 400,
             flatten_radius_px: 40,
+            detect_every_frame: false,
             filter: FilterConfig::default(),
         }
     }
@@ -494,6 +501,11 @@ impl BeadTracker {
     pub fn with_initial_heading(mut self, heading_deg: f64) -> BeadTracker {
         self.initial_heading_rad = heading_deg.is_finite().then(|| heading_deg.to_radians());
         self
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &BeadConfig {
+        &self.cfg
     }
 
     /// Whether the next frame may need the bead mask: the first frame, and

@@ -19,6 +19,12 @@ pub trait Tracker {
     fn needs_stages(&self) -> bool {
         false
     }
+    /// Whether [`Tracker::decide_into`] reads the detection of the next
+    /// frame; when false, only the crop, stretch and median run
+    /// ([`Detector::preprocess_into`]).
+    fn needs_detection(&self) -> bool {
+        true
+    }
     /// Decides on one frame of `width × height` pixels taken at `pose`,
     /// into `out` (whose memory is reused: a steady-state frame allocates
     /// nothing, `tests/alloc.rs` counts); `stages` are the detector's
@@ -66,6 +72,9 @@ impl Tracker for ThesisTracker {
 impl Tracker for BeadTracker {
     fn needs_stages(&self) -> bool {
         self.acquiring()
+    }
+    fn needs_detection(&self) -> bool {
+        self.acquiring() || self.config().detect_every_frame
     }
     fn decide_into(
         &mut self,
@@ -121,11 +130,29 @@ impl Step {
     }
 }
 
+/// Runs as much of `detector` on `frame` as `tracker` needs for its next
+/// decision, into `out`: every stage image, the detection, or only the
+/// crop, stretch and median.
+pub fn detect_for(
+    detector: &mut Detector,
+    tracker: &dyn Tracker,
+    frame: &AnyFrame,
+    out: &mut BeadDetection,
+) -> Result<(), beadtrack_vision::DetectError> {
+    if tracker.needs_stages() {
+        detector.detect_with_stages_into(frame, out)
+    } else if tracker.needs_detection() {
+        detector.detect_into(frame, out)
+    } else {
+        detector.preprocess_into(frame, out)
+    }
+}
+
 /// One frame through `detector` and `tracker`, into `step`, reusing its
-/// memory: the detection (with every stage image when the tracker needs
-/// them) and the decision. A frame that follows the bead allocates nothing
-/// once warm (`tests/alloc.rs` counts). On a detection error `step` keeps
-/// the previous decision and the error is returned.
+/// memory: the detection ([`detect_for`]) and the decision. A frame that
+/// follows the bead allocates nothing once warm (`tests/alloc.rs` counts).
+/// On a detection error `step` keeps the previous decision and the error is
+/// returned.
 pub fn process_frame(
     detector: &mut Detector,
     tracker: &mut dyn Tracker,
@@ -134,11 +161,7 @@ pub fn process_frame(
     index: u64,
     step: &mut Step,
 ) -> Result<(), beadtrack_vision::DetectError> {
-    if tracker.needs_stages() {
-        detector.detect_with_stages_into(frame, &mut step.detection)?;
-    } else {
-        detector.detect_into(frame, &mut step.detection)?;
-    }
+    detect_for(detector, tracker, frame, &mut step.detection)?;
     (step.index, step.pose, step.width, step.height) = (index, pose, frame.width(), frame.height());
     tracker.decide_into(
         &step.detection,

@@ -62,6 +62,28 @@ y_mm = 50.4
 "#;
 
 #[test]
+fn the_thesis_detection_of_tracked_frames_is_only_logged_never_used() {
+    // With or without the full detection of the frames that follow the bead,
+    // the tracker decides the same; without it, those frames log `not_computed`.
+    let toml = beadtrack_sim::library::BUILT_IN.iter().find(|(n, _)| *n == "seq2a").expect("seq2a").1;
+    let (lean, stop_lean, _) = run(toml, BeadConfig::default(), 1);
+    let (full, stop_full, _) = run(toml, BeadConfig { detect_every_frame: true, ..BeadConfig::default() }, 1);
+    assert_eq!(stop_lean, stop_full);
+    assert_eq!(lean.len(), full.len());
+    let mut skipped = 0;
+    for ((a, _), (b, _)) in lean.iter().zip(&full) {
+        assert_eq!(a.decision, b.decision, "frame {}", a.index);
+        if a.detection.no_bead == Some(beadtrack_core::NoBeadReason::NotComputed) {
+            skipped += 1;
+        } else {
+            assert_eq!(a.detection, b.detection, "frame {}", a.index);
+        }
+        assert_ne!(b.detection.no_bead, Some(beadtrack_core::NoBeadReason::NotComputed));
+    }
+    assert!(skipped + 1 >= lean.len() / 2, "{skipped} of {} frames skipped the detection", lean.len());
+}
+
+#[test]
 fn a_10_mm_gap_longer_than_the_view_is_searched_across_and_the_bead_recovered() {
     // The camera sees 16 x 12.8 mm: at the end of the first bead the second
     // is out of view. With a probe past ends, the tracker goes on.

@@ -119,6 +119,17 @@ impl Default for Workspace {
     }
 }
 
+/// How far a frame goes through the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Depth {
+    /// Crop, stretch and median only.
+    Preprocess,
+    /// The whole detection.
+    Detect,
+    /// The whole detection, keeping every stage image.
+    Stages,
+}
+
 /// The output vectors of a previous detection, refilled instead of allocated.
 #[derive(Debug, Default)]
 struct Reused {
@@ -241,7 +252,7 @@ impl Detector {
 
     /// Detects the bead in a frame of any sample type.
     pub fn detect(&mut self, frame: &AnyFrame) -> Result<BeadDetection, DetectError> {
-        self.detect_any(frame, false, Reused::default())
+        self.detect_any(frame, Depth::Detect, Reused::default())
     }
 
     /// [`Detector::detect`] into `out`, reusing the capacity of its hull:
@@ -249,17 +260,26 @@ impl Detector {
     /// (`tests/alloc.rs` counts). On an error `out` reads as no bead
     /// (`found` false, no hull, no rectangle), so a stale result cannot pass.
     pub fn detect_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
-        self.detect_any_into(frame, false, out)
+        self.detect_any_into(frame, Depth::Detect, out)
     }
 
     /// [`Detector::detect_with_stages`] into `out`, as [`Detector::detect_into`].
     pub fn detect_with_stages_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
-        self.detect_any_into(frame, true, out)
+        self.detect_any_into(frame, Depth::Stages, out)
     }
 
-    fn detect_any_into(&mut self, frame: &AnyFrame, stages: bool, out: &mut BeadDetection) -> Result<(), DetectError> {
+    /// Only the crop, contrast stretch and median filter (thesis 4.1.1 to
+    /// 4.1.2), into [`Detector::stage_images`]' `stretch` and `median`, for
+    /// a tracker that reads the bead from the median image itself. `out`
+    /// holds the crop and the stretch limits, `found` false with
+    /// [`NoBeadReason::NotComputed`]. About a third of a detection's cost.
+    pub fn preprocess_into(&mut self, frame: &AnyFrame, out: &mut BeadDetection) -> Result<(), DetectError> {
+        self.detect_any_into(frame, Depth::Preprocess, out)
+    }
+
+    fn detect_any_into(&mut self, frame: &AnyFrame, depth: Depth, out: &mut BeadDetection) -> Result<(), DetectError> {
         let reused = Reused { hull: std::mem::take(&mut out.hull), lines: std::mem::take(&mut out.lines) };
-        match self.detect_any(frame, stages, reused) {
+        match self.detect_any(frame, depth, reused) {
             Ok(d) => {
                 *out = d;
                 Ok(())
@@ -275,25 +295,25 @@ impl Detector {
 
     /// Detects and keeps every stage image (see [`Detector::stage_images`]).
     pub fn detect_with_stages(&mut self, frame: &AnyFrame) -> Result<BeadDetection, DetectError> {
-        self.detect_any(frame, true, Reused::default())
+        self.detect_any(frame, Depth::Stages, Reused::default())
     }
 
     /// Detects the bead in a 16-bit frame.
     pub fn detect_u16(&mut self, frame: &Frame<u16>) -> Result<BeadDetection, DetectError> {
-        self.run(frame, false, Reused::default())
+        self.run(frame, Depth::Detect, Reused::default())
     }
 
     /// Detects the bead in an 8-bit frame.
     pub fn detect_u8(&mut self, frame: &Frame<u8>) -> Result<BeadDetection, DetectError> {
-        self.run(frame, false, Reused::default())
+        self.run(frame, Depth::Detect, Reused::default())
     }
 
-    fn detect_any(&mut self, frame: &AnyFrame, stages: bool, reused: Reused) -> Result<BeadDetection, DetectError> {
+    fn detect_any(&mut self, frame: &AnyFrame, depth: Depth, reused: Reused) -> Result<BeadDetection, DetectError> {
         match frame {
-            AnyFrame::U8(f) => self.run(f, stages, reused),
-            AnyFrame::U16(f) => self.run(f, stages, reused),
-            AnyFrame::F32(f) => self.run(f, stages, reused),
-            AnyFrame::F64(f) => self.run(f, stages, reused),
+            AnyFrame::U8(f) => self.run(f, depth, reused),
+            AnyFrame::U16(f) => self.run(f, depth, reused),
+            AnyFrame::F32(f) => self.run(f, depth, reused),
+            AnyFrame::F64(f) => self.run(f, depth, reused),
         }
     }
 
@@ -301,13 +321,13 @@ impl Detector {
     fn run<T: Stretchable>(
         &mut self,
         frame: &Frame<T>,
-        stages: bool,
+        depth: Depth,
         reused: Reused,
     ) -> Result<BeadDetection, DetectError> {
         let mut clock = Clock::new(self.timing);
         let t0 = clock.last;
         let mut times = StageTimes::default();
-        let result = self.run_inner(frame, stages, &mut clock, &mut times, reused);
+        let result = self.run_inner(frame, depth, &mut clock, &mut times, reused);
         if let Some(t0) = t0 {
             times.total_s = t0.elapsed().as_secs_f64();
         }
@@ -318,13 +338,14 @@ impl Detector {
     fn run_inner<T: Stretchable>(
         &mut self,
         frame: &Frame<T>,
-        stages: bool,
+        depth: Depth,
         clock: &mut Clock,
         times: &mut StageTimes,
         reused: Reused,
     ) -> Result<BeadDetection, DetectError> {
         let cfg = &self.cfg;
         let ws = &mut self.ws;
+        let stages = depth == Depth::Stages;
         let (w, h) = (frame.width(), frame.height());
         if w == 0 || h == 0 {
             return Err(DetectError::EmptyFrame { width: w, height: h });
@@ -347,6 +368,14 @@ impl Detector {
             &mut ws.images.median,
         );
         times.median_s = clock.lap();
+        if depth == Depth::Preprocess {
+            let Reused { hull: mut hull_buf, lines: mut lines_buf } = reused;
+            hull_buf.clear();
+            lines_buf.clear();
+            let mut det = BeadDetection::not_found(cfg.mode, roi, NoBeadReason::NotComputed);
+            (det.hull, det.lines, det.stretch_low, det.stretch_high) = (hull_buf, lines_buf, lim.low, lim.high);
+            return Ok(det);
+        }
 
         otsu::histogram_u8(&ws.images.median, &mut ws.hist);
         let o = otsu::otsu_from_histogram(&ws.hist);
@@ -579,5 +608,28 @@ mod tests {
         }
         assert!(matches!(s.crop, Some(AnyFrame::U16(ref c)) if c.width() == 60));
         assert_eq!(s.edges.as_slice().iter().filter(|&&v| v == 255).count(), det.edge_pixels);
+    }
+
+    #[test]
+    fn preprocessing_writes_the_stretch_and_median_a_detection_writes() {
+        let cfg = DetectConfig::from_toml("[crop]\nx0 = 0.25\nx1 = 1.0\n").unwrap();
+        let frame = AnyFrame::U16(band(80, 60, 1000, 4000));
+        let mut d = Detector::new(cfg.clone()).unwrap();
+        let det = d.detect(&frame).unwrap();
+        let (stretch, median) = (d.stage_images().stretch.clone(), d.stage_images().median.clone());
+        let mut p = Detector::new(cfg).unwrap();
+        let mut out = det.clone();
+        p.preprocess_into(&frame, &mut out).unwrap();
+        assert!(det.found && !out.found);
+        assert_eq!(out.no_bead, Some(NoBeadReason::NotComputed));
+        assert!(out.hull.is_empty() && out.rect.is_none() && out.center.is_none() && out.edge_pixels == 0);
+        assert_eq!((out.roi, out.stretch_low, out.stretch_high), (det.roi, det.stretch_low, det.stretch_high));
+        assert_eq!(p.stage_images().stretch, stretch);
+        assert_eq!(p.stage_images().median, median);
+        // Bad input is the same error as for a detection.
+        let nan = AnyFrame::F32(Frame::from_vec(8, 8, vec![f32::NAN; 64]).unwrap());
+        let err = p.preprocess_into(&nan, &mut out).unwrap_err();
+        assert_eq!(err.to_string(), d.detect(&nan).unwrap_err().to_string());
+        assert!(!out.found);
     }
 }

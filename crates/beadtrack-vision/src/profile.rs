@@ -48,8 +48,28 @@ pub fn sample_line(img: &Frame<u8>, origin: Point2, dir: Point2, n: usize, step:
         return;
     }
     let px = img.as_slice();
-    for k in -(n as i64)..=(n as i64) {
-        let p = origin.add(dir.scale(k as f64 * step));
+    let (n, xmax, ymax) = (n as i64, (w - 1) as f64, (h - 1) as f64);
+    let at = |k: i64| origin.add(dir.scale(k as f64 * step));
+    let within = |p: Point2| p.x >= 0.0 && p.y >= 0.0 && p.x < xmax && p.y < ymax;
+    if within(at(-n)) && within(at(n)) {
+        // Each coordinate is monotone in k (so is every rounded step of
+        // `at`): with both ends strictly inside, every sample is, and its
+        // 2×2 neighbourhood needs no clamp. Same arithmetic as below.
+        out.extend((-n..=n).map(|k| {
+            let p = at(k);
+            let (x0, y0) = (p.x as usize, p.y as usize);
+            let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
+            let i = y0 * w + x0;
+            let (a, b) = (f32::from(px[i]), f32::from(px[i + 1]));
+            let (c, d) = (f32::from(px[i + w]), f32::from(px[i + w + 1]));
+            let top = a + fx * (b - a);
+            let bottom = c + fx * (d - c);
+            top + fy * (bottom - top)
+        }));
+        return;
+    }
+    for k in -n..=n {
+        let p = at(k);
         if !(p.x >= 0.0 && p.y >= 0.0 && p.x <= (w - 1) as f64 && p.y <= (h - 1) as f64) {
             out.push(f32::NAN);
             continue;
@@ -70,6 +90,8 @@ pub struct ProfileScratch {
     prefix: Vec<f64>,
     nans: Vec<u32>,
     response: Vec<f64>,
+    /// Per position, the difference of the levels either side (NaN where undefined).
+    steps: Vec<f64>,
 }
 
 /// The ridges and the strongest step of `profile`, for a bead about
@@ -99,41 +121,70 @@ pub fn features_into(
         return;
     }
     // Prefix sums, and of NaNs: a window that holds a NaN has a NaN mean.
-    let ProfileScratch { prefix, nans, response } = scratch;
+    let ProfileScratch { prefix, nans, response, steps } = scratch;
     prefix.clear();
     prefix.push(0.0);
     nans.clear();
     nans.push(0);
+    let (mut sum, mut bad) = (0.0f64, 0u32);
     for &v in profile {
-        let (last, bad) = (prefix[prefix.len() - 1], nans[nans.len() - 1]);
         if v.is_finite() {
-            prefix.push(last + f64::from(v));
-            nans.push(bad);
+            sum += f64::from(v);
         } else {
-            prefix.push(last);
-            nans.push(bad + 1);
+            bad += 1;
         }
+        prefix.push(sum);
+        nans.push(bad);
     }
     let mean = |a: usize, b: usize| if nans[b] > nans[a] { f64::NAN } else { (prefix[b] - prefix[a]) / (b - a) as f64 };
     response.clear();
     response.resize(n, f64::NAN);
-    let (mut best_step, mut best_step_at) = (0.0f64, None);
-    for (i, resp) in response.iter_mut().enumerate().take(n - half - flank).skip(half + flank) {
-        let c = mean(i - half, i + half + 1);
-        let l = mean(i - half - flank, i - half);
-        let r = mean(i + half + 1, i + half + 1 + flank);
-        if !(c.is_finite() && l.is_finite() && r.is_finite()) {
-            continue;
+    steps.clear();
+    steps.resize(n, f64::NAN);
+    let (lo, hi) = (half + flank, n - half - flank);
+    if bad == 0 {
+        // No NaN: the same means as `mean`, as differences of shifted
+        // prefix slices of one length, which the compiler vectorises
+        // (a third of the tracker step went here, per sample, with checks).
+        let m = hi - lo;
+        let (wc, wf, ws) = ((2 * half + 1) as f64, flank as f64, (half + flank) as f64);
+        let at = |k: usize| &prefix[k..k + m];
+        let (p_lf, p_l, p_i, p_i1, p_r, p_rf) =
+            (at(0), at(flank), at(lo), at(lo + 1), at(lo + half + 1), at(2 * lo + 1));
+        let (p_lf, p_l, p_i, p_i1, p_r, p_rf) = (&p_lf[..m], &p_l[..m], &p_i[..m], &p_i1[..m], &p_r[..m], &p_rf[..m]);
+        let (resp, step) = (&mut response[lo..hi][..m], &mut steps[lo..hi][..m]);
+        for j in 0..m {
+            let c = (p_r[j] - p_l[j]) / wc;
+            let l = (p_l[j] - p_lf[j]) / wf;
+            let r = (p_rf[j] - p_r[j]) / wf;
+            let ok = c.is_finite() && l.is_finite() && r.is_finite();
+            // The two sides of i: i - half - flank .. i and i + 1 ..= i + half + flank.
+            let sl = (p_i[j] - p_lf[j]) / ws;
+            let sr = (p_rf[j] - p_i1[j]) / ws;
+            resp[j] = if ok { (c - l).min(c - r) } else { f64::NAN };
+            step[j] = if ok { (sl - sr).abs() } else { f64::NAN };
         }
-        *resp = (c - l).min(c - r);
-        // A step: the two sides of i differ.
-        let sl = mean(i - half - flank, i);
-        let sr = mean(i + 1, i + half + flank + 1);
-        if (sl - sr).abs() > best_step {
-            best_step = (sl - sr).abs();
-            best_step_at = Some((i, sl, sr));
+    } else {
+        for i in lo..hi {
+            let c = mean(i - half, i + half + 1);
+            let l = mean(i - half - flank, i - half);
+            let r = mean(i + half + 1, i + half + 1 + flank);
+            if !(c.is_finite() && l.is_finite() && r.is_finite()) {
+                continue;
+            }
+            response[i] = (c - l).min(c - r);
+            steps[i] = (mean(i - half - flank, i) - mean(i + 1, i + half + flank + 1)).abs();
         }
     }
+    // The strongest step: the first largest difference of the two sides.
+    let (mut best_step, mut best_step_at) = (0.0f64, None);
+    for (i, &d) in steps.iter().enumerate().take(hi).skip(lo) {
+        if d > best_step {
+            best_step = d;
+            best_step_at = Some(i);
+        }
+    }
+    let best_step_at = best_step_at.map(|i| (i, mean(i - half - flank, i), mean(i + 1, i + half + flank + 1)));
     // Ridges: local maxima of the response, one per bead width.
     let mut i = 0;
     while i < n {
@@ -291,6 +342,108 @@ mod tests {
         let pos: Vec<f64> = f.iter().filter(|f| f.kind == FeatureKind::Ridge).map(|f| f.position).collect();
         assert_eq!(pos.len(), 2, "{f:?}");
         assert!((pos[0] - 30.0).abs() < 0.6 && (pos[1] - 85.0).abs() < 0.6, "{pos:?}");
+    }
+
+    /// Same bits, NaN equal to NaN.
+    fn same<T: Into<f64> + Copy>(a: &[T], b: &[T]) -> bool {
+        a.len() == b.len()
+            && a.iter().zip(b).all(|(&x, &y)| {
+                let (x, y) = (x.into(), y.into());
+                x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan())
+            })
+    }
+
+    /// Bilinear sampling one sample at a time, with every check.
+    fn sample_reference(img: &Frame<u8>, origin: Point2, dir: Point2, n: usize, step: f64) -> Vec<f32> {
+        let (w, h) = (img.width(), img.height());
+        let at = |x: usize, y: usize| f32::from(img.as_slice()[y * w + x]);
+        (-(n as i64)..=n as i64)
+            .map(|k| {
+                let p = origin.add(dir.scale(k as f64 * step));
+                if !(p.x >= 0.0 && p.y >= 0.0 && p.x <= (w - 1) as f64 && p.y <= (h - 1) as f64) {
+                    return f32::NAN;
+                }
+                let (x0, y0) = (p.x.floor() as usize, p.y.floor() as usize);
+                let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+                let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
+                let top = at(x0, y0) + fx * (at(x1, y0) - at(x0, y0));
+                let bottom = at(x0, y1) + fx * (at(x1, y1) - at(x0, y1));
+                top + fy * (bottom - top)
+            })
+            .collect()
+    }
+
+    /// The ridge response and the step height at each position, one window
+    /// mean at a time (NaN where a window holds a NaN).
+    fn response_reference(profile: &[f32], width: f64) -> (Vec<f64>, Vec<f64>) {
+        let n = profile.len();
+        let half = (0.5 * width).round().max(1.0) as usize;
+        let flank = half.max(3);
+        let mean = |a: usize, b: usize| {
+            let w = &profile[a..b];
+            if w.iter().any(|v| !v.is_finite()) {
+                return f64::NAN;
+            }
+            // Summed as the prefix sums are (NaNs skipped), so the bits agree.
+            let sum =
+                |end: usize| profile[..end].iter().filter(|v| v.is_finite()).fold(0.0f64, |s, &v| s + f64::from(v));
+            (sum(b) - sum(a)) / (b - a) as f64
+        };
+        let (mut resp, mut steps) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+        for i in half + flank..n - half - flank {
+            let (c, l, r) = (
+                mean(i - half, i + half + 1),
+                mean(i - half - flank, i - half),
+                mean(i + half + 1, i + half + 1 + flank),
+            );
+            if c.is_finite() && l.is_finite() && r.is_finite() {
+                resp[i] = (c - l).min(c - r);
+                steps[i] = (mean(i - half - flank, i) - mean(i + 1, i + half + flank + 1)).abs();
+            }
+        }
+        (resp, steps)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn sampling_takes_the_same_bits_inside_and_across_the_border(
+            (w, h) in (1usize..24, 1usize..24),
+            seed in 0u32..1000,
+            (ox, oy) in (-6.0f64..30.0, -6.0f64..30.0),
+            angle in 0.0f64..std::f64::consts::TAU,
+            n in 0usize..30,
+            step in 0.1f64..3.0,
+        ) {
+            let data = (0..w * h).map(|i| (((i as u32).wrapping_mul(2654435761) ^ seed) >> 24) as u8).collect();
+            let img = Frame::from_vec(w, h, data).unwrap();
+            let (origin, dir) = (Point2::new(ox, oy), Point2::new(angle.cos(), angle.sin()));
+            let mut out = Vec::new();
+            sample_line(&img, origin, dir, n, step, &mut out);
+            proptest::prop_assert!(same(&out, &sample_reference(&img, origin, dir, n, step)));
+        }
+
+        #[test]
+        fn the_response_is_the_window_means_with_or_without_nans(
+            values in proptest::collection::vec(0.0f32..255.0, 8..160),
+            nan_at in proptest::collection::vec(0usize..160, 0..3),
+            width in 1.0f64..30.0,
+        ) {
+            let mut profile = values;
+            let n = profile.len();
+            for k in nan_at {
+                profile[k % n] = f32::NAN;
+            }
+            let mut scratch = ProfileScratch::default();
+            let _ = features(&profile, width, 5.0, &mut scratch);
+            let half = (0.5 * width).round().max(1.0) as usize;
+            if n > 2 * (half + half.max(3)) {
+                let (resp, steps) = response_reference(&profile, width);
+                proptest::prop_assert!(same(&scratch.response, &resp));
+                proptest::prop_assert!(same(&scratch.steps, &steps));
+            }
+        }
     }
 
     #[test]
