@@ -51,28 +51,22 @@ pub fn sample_line(img: &Frame<u8>, origin: Point2, dir: Point2, n: usize, step:
     let (n, xmax, ymax) = (n as i64, (w - 1) as f64, (h - 1) as f64);
     let at = |k: i64| origin.add(dir.scale(k as f64 * step));
     let within = |p: Point2| p.x >= 0.0 && p.y >= 0.0 && p.x < xmax && p.y < ymax;
-    if within(at(-n)) && within(at(n)) {
-        // Each coordinate is monotone in k (so is every rounded step of
-        // `at`): with both ends strictly inside, every sample is, and its
-        // 2×2 neighbourhood needs no clamp. Same arithmetic as below.
-        out.extend((-n..=n).map(|k| {
-            let p = at(k);
-            let (x0, y0) = (p.x as usize, p.y as usize);
-            let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
-            let i = y0 * w + x0;
-            let (a, b) = (f32::from(px[i]), f32::from(px[i + 1]));
-            let (c, d) = (f32::from(px[i + w]), f32::from(px[i + w + 1]));
-            let top = a + fx * (b - a);
-            let bottom = c + fx * (d - c);
-            top + fy * (bottom - top)
-        }));
-        return;
-    }
-    for k in -n..=n {
+    // Each coordinate is monotone in k (so is every rounded step of `at`),
+    // so the samples strictly inside form one run, `first..=last`: there
+    // the 2×2 neighbourhood needs no check or clamp. The samples before and
+    // after it (on the border or outside) take the checked path. Same
+    // arithmetic on both paths, so the same bits.
+    let first = (-n..=n).find(|&k| within(at(k)));
+    let last = first.and_then(|f| (f..=n).rev().find(|&k| within(at(k))));
+    let (first, last) = match (first, last) {
+        (Some(f), Some(l)) => (f, l),
+        _ => (n + 1, n),
+    };
+    out.reserve(2 * n as usize + 1);
+    let checked = |k: i64| -> f32 {
         let p = at(k);
-        if !(p.x >= 0.0 && p.y >= 0.0 && p.x <= (w - 1) as f64 && p.y <= (h - 1) as f64) {
-            out.push(f32::NAN);
-            continue;
+        if !(p.x >= 0.0 && p.y >= 0.0 && p.x <= xmax && p.y <= ymax) {
+            return f32::NAN;
         }
         let (x0, y0) = (p.x.floor() as usize, p.y.floor() as usize);
         let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
@@ -80,7 +74,25 @@ pub fn sample_line(img: &Frame<u8>, origin: Point2, dir: Point2, n: usize, step:
         let at = |x: usize, y: usize| f32::from(px[y * w + x]);
         let top = at(x0, y0) + fx * (at(x1, y0) - at(x0, y0));
         let bottom = at(x0, y1) + fx * (at(x1, y1) - at(x0, y1));
+        top + fy * (bottom - top)
+    };
+    for k in -n..first.min(n + 1) {
+        out.push(checked(k));
+    }
+    // Plain loops: a closure over this run was not inlined into the AVX2 version.
+    for k in first..last + 1 {
+        let p = origin.add(dir.scale(k as f64 * step));
+        let (x0, y0) = (p.x as usize, p.y as usize);
+        let (fx, fy) = ((p.x - x0 as f64) as f32, (p.y - y0 as f64) as f32);
+        let i = y0 * w + x0;
+        let (a, b) = (f32::from(px[i]), f32::from(px[i + 1]));
+        let (c, d) = (f32::from(px[i + w]), f32::from(px[i + w + 1]));
+        let top = a + fx * (b - a);
+        let bottom = c + fx * (d - c);
         out.push(top + fy * (bottom - top));
+    }
+    for k in (last + 1).max(first.min(n + 1))..n + 1 {
+        out.push(checked(k));
     }
 }
 
@@ -122,19 +134,19 @@ pub fn features_into(
     }
     // Prefix sums, and of NaNs: a window that holds a NaN has a NaN mean.
     let ProfileScratch { prefix, nans, response, steps } = scratch;
+    // Filled in place, not pushed: a push per sample checked capacity twice.
     prefix.clear();
-    prefix.push(0.0);
+    prefix.resize(n + 1, 0.0);
     nans.clear();
-    nans.push(0);
+    nans.resize(n + 1, 0);
     let (mut sum, mut bad) = (0.0f64, 0u32);
-    for &v in profile {
+    for ((&v, p), k) in profile.iter().zip(&mut prefix[1..]).zip(&mut nans[1..]) {
         if v.is_finite() {
             sum += f64::from(v);
         } else {
             bad += 1;
         }
-        prefix.push(sum);
-        nans.push(bad);
+        (*p, *k) = (sum, bad);
     }
     let mean = |a: usize, b: usize| if nans[b] > nans[a] { f64::NAN } else { (prefix[b] - prefix[a]) / (b - a) as f64 };
     response.clear();
@@ -177,11 +189,13 @@ pub fn features_into(
         }
     }
     // The strongest step: the first largest difference of the two sides.
+    // A plain index loop: iterator adapters (`skip`) were not inlined into
+    // this AVX2 version and cost a call per position.
     let (mut best_step, mut best_step_at) = (0.0f64, None);
-    for (i, &d) in steps.iter().enumerate().take(hi).skip(lo) {
+    for (j, &d) in steps[lo..hi].iter().enumerate() {
         if d > best_step {
             best_step = d;
-            best_step_at = Some(i);
+            best_step_at = Some(lo + j);
         }
     }
     let best_step_at = best_step_at.map(|i| (i, mean(i - half - flank, i), mean(i + 1, i + half + flank + 1)));
