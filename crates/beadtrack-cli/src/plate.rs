@@ -220,9 +220,9 @@ pub fn run(
     let stem = p.image.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "plate".into());
     let dir = crate::track::fresh_dir(out.unwrap_or_else(|| PathBuf::from(format!("target/runs/plate-{stem}"))))?;
     let used = JobConfig { calibration: Some(calibration), ..cfg.clone() };
-    std::fs::write(dir.join("config.toml"), toml::to_string(&used).unwrap_or_default())?;
-    std::fs::write(
-        dir.join("run.json"),
+    crate::track::write_run_file(&dir.join("config.toml"), toml::to_string(&used).unwrap_or_default())?;
+    crate::track::write_run_file(
+        &dir.join("run.json"),
         json!({ "plate_image": p.image.display().to_string(), "plate_mm_per_px": p.mm_per_px, "start_mm": p.start_mm,
                 "heading_deg": p.heading_deg, "camera": [p.camera.0, p.camera.1], "camera_mm_per_px": p.camera_mm_per_px,
                 "noise": p.noise, "seed": p.seed, "tracker": kind, "version": env!("CARGO_PKG_VERSION") })
@@ -240,7 +240,7 @@ pub fn run(
     let mut to_end = f64::NAN;
     let outcome = run::run_loop(&mut source, &mut detector, tracker.as_mut(), &mut robot, &cancel, |step, frame| {
         if let AnyFrame::U16(f) = frame {
-            beadtrack_io::write_png_u16(&frames_dir.join(format!("frame_{:05}.png", step.index)), f)
+            crate::track::write_run_frame(&frames_dir.join(crate::track::frame_name(step.index)), f)
                 .map_err(|e| e.to_string())?;
         }
         let t = axis.as_ref().map(|a| {
@@ -270,7 +270,7 @@ pub fn run(
         "stop_reason": outcome.stop.name(), "stop": outcome.stop,
         "poses_mm": poses, "offsets_mm": offsets, "run_dir": dir.display().to_string(),
     });
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    crate::track::write_run_file(&dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
     let picture = p.overlay.clone().unwrap_or_else(|| dir.join("path.png"));
     draw_path(&picture, &source.plate, p.mm_per_px, &poses, truth.as_deref(), (cw_mm, ch_mm))?;
     if json_out {

@@ -196,32 +196,17 @@ struct Logged {
     events: Vec<Value>,
 }
 
-/// Reads log.jsonl; a cut-off last line (a killed run) is left out with a note.
+/// Reads log.jsonl ([`crate::track::read_run_log`]).
 fn read_log(path: &Path) -> Result<(Vec<Logged>, Option<String>)> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
-    let mut out = Vec::new();
-    let mut note = None;
-    for (i, line) in lines.iter().enumerate() {
-        let parsed = serde_json::from_str::<Value>(line)
-            .map_err(anyhow::Error::from)
-            .and_then(|v| Ok((serde_json::from_value::<Step>(v["step"].clone())?, v)));
-        match parsed {
-            Ok((step, v)) => out.push(Logged {
-                step,
-                truth: v["truth"].clone(),
-                events: v["robot_events"].as_array().cloned().unwrap_or_default(),
-            }),
-            Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {
-                note =
-                    Some(format!("line {} of log.jsonl is cut off (the run was stopped mid-write) and left out", i + 1))
-            }
-            Err(e) => return Err(e.context(format!("{} line {}", path.display(), i + 1))),
-        }
-    }
-    if out.is_empty() {
-        bail!("{}: no frame is logged", path.display());
-    }
+    let (lines, note) = crate::track::read_run_log(path)?;
+    let out = lines
+        .into_iter()
+        .map(|(step, v)| Logged {
+            step,
+            truth: v["truth"].clone(),
+            events: v["robot_events"].as_array().cloned().unwrap_or_default(),
+        })
+        .collect();
     Ok((out, note))
 }
 

@@ -145,7 +145,7 @@ impl FrameSource for DirSource {
     }
 }
 
-fn frame_name(index: u64) -> String {
+pub(crate) fn frame_name(index: u64) -> String {
     format!("frame_{index:05}.png")
 }
 
@@ -365,6 +365,47 @@ pub(crate) fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
     Ok(dir)
 }
 
+/// The frames of a run's log: each one's step and its whole line; and a
+/// note when the last line was cut off.
+pub(crate) type RunLog = (Vec<(Step, Value)>, Option<String>);
+
+/// Reads a run's log.jsonl. A cut-off last line (a run killed mid-write) is
+/// left out, with a note saying so; any other bad line is an error naming it.
+pub(crate) fn read_run_log(path: &Path) -> Result<RunLog> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    let mut out = Vec::new();
+    let mut note = None;
+    for (i, line) in lines.iter().enumerate() {
+        let parsed = serde_json::from_str::<Value>(line)
+            .map_err(anyhow::Error::from)
+            .and_then(|v| Ok((serde_json::from_value::<Step>(v["step"].clone())?, v)));
+        match parsed {
+            Ok(step) => out.push(step),
+            Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {
+                note =
+                    Some(format!("line {} of log.jsonl is cut off (the run was stopped mid-write) and left out", i + 1))
+            }
+            Err(e) => return Err(e.context(format!("{} line {}", path.display(), i + 1))),
+        }
+    }
+    if out.is_empty() {
+        bail!("{}: no frame is logged", path.display());
+    }
+    Ok((out, note))
+}
+
+/// Writes one file of a run directory atomically (issue #10: a run killed at
+/// any moment leaves no half-written file).
+pub(crate) fn write_run_file(path: &Path, text: impl AsRef<[u8]>) -> Result<()> {
+    Ok(beadtrack_io::write_bytes_atomic(path, text.as_ref())?)
+}
+
+/// Writes one recorded frame atomically: every logged frame's image is whole.
+pub(crate) fn write_run_frame(path: &Path, f: &beadtrack_core::Frame<u16>) -> Result<(), beadtrack_io::FrameIoError> {
+    beadtrack_io::write_atomic(path, |tmp| beadtrack_io::write_png_u16(tmp, f))
+}
+
 /// Runs `beadtrack track`.
 pub fn track(a: TrackArgs) -> Result<ExitCode> {
     if let Some(image) = &a.plate_image {
@@ -424,10 +465,10 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let dir =
         fresh_dir(a.out.clone().unwrap_or_else(|| PathBuf::from(format!("target/runs/{scenario}-seed{}", a.seed))))?;
     let used = JobConfig { calibration: Some(job.calibration.clone()), ..cfg };
-    std::fs::write(dir.join("config.toml"), toml::to_string(&used).unwrap_or_default())?;
-    std::fs::write(dir.join("scenario.toml"), scenario_toml)?;
-    std::fs::write(
-        dir.join("run.json"),
+    write_run_file(&dir.join("config.toml"), toml::to_string(&used).unwrap_or_default())?;
+    write_run_file(&dir.join("scenario.toml"), scenario_toml)?;
+    write_run_file(
+        &dir.join("run.json"),
         json!({ "scenario": scenario, "seed": a.seed, "tracker": a.tracker, "version": env!("CARGO_PKG_VERSION") })
             .to_string(),
     )?;
@@ -449,7 +490,7 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let (steps, outcome) = run_job(&mut job, &cancel, |step, frame, truth| {
         let path = frames_dir.join(frame_name(step.index));
         match frame {
-            AnyFrame::U16(f) => beadtrack_io::write_png_u16(&path, f).map_err(|e| e.to_string())?,
+            AnyFrame::U16(f) => write_run_frame(&path, f).map_err(|e| e.to_string())?,
             _ => return Err("the simulator gives 16-bit frames".into()),
         }
         let mut line = json!({ "step": step, "truth": truth });
@@ -478,8 +519,8 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     if let Some(stats) = job.robot.finish(outcome.stop.name()) {
         let mut events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
         events.extend(job.robot.take_step_events());
-        std::fs::write(
-            dir.join("link.json"),
+        write_run_file(
+            &dir.join("link.json"),
             serde_json::to_string_pretty(&json!({ "stats": stats, "events": events }))?,
         )?;
         tracing::info!(
@@ -502,7 +543,7 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     }
     let mut summary = summarise(&scenario, a.seed, job.tracker_kind, &job.sim, &steps, &outcome);
     summary.run_dir = Some(dir.display().to_string());
-    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    write_run_file(&dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
     if outcome.frames == 0 {
         bail!("the run took no frame: {}; {} holds its config and an empty log", outcome.stop, dir.display());
     }
@@ -566,16 +607,15 @@ pub struct ReplayArgs {
 /// Runs `beadtrack replay`.
 pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
     let cfg = JobConfig::load(Some(&a.dir.join("config.toml")))?;
-    let text = std::fs::read_to_string(a.dir.join("log.jsonl"))
-        .with_context(|| format!("{} is not a run directory (no log.jsonl)", a.dir.display()))?;
-    let mut recorded: Vec<Step> = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let v: Value = serde_json::from_str(line).with_context(|| format!("log.jsonl line {}", i + 1))?;
-        recorded.push(serde_json::from_value(v["step"].clone()).with_context(|| format!("log.jsonl line {}", i + 1))?);
+    let log = a.dir.join("log.jsonl");
+    if !log.is_file() {
+        bail!("{} is not a run directory (no log.jsonl)", a.dir.display());
     }
-    if recorded.is_empty() {
-        bail!("{}: the log is empty", a.dir.display());
+    let (lines, cut) = read_run_log(&log)?;
+    if let Some(note) = &cut {
+        eprintln!("{note}: replaying the {} complete frames", lines.len());
     }
+    let recorded: Vec<Step> = lines.into_iter().map(|(step, _)| step).collect();
     let calibration = cfg.calibration.clone().context("config.toml has no [calibration]")?;
     let run_info: Value = std::fs::read_to_string(a.dir.join("run.json"))
         .ok()

@@ -19,6 +19,16 @@ fn ok_json(out: &Output) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// Every file below `dir`.
+fn walk(dir: &std::path::Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
+    }
+    out
+}
+
 #[test]
 fn track_records_a_complete_run_that_replays_exactly() {
     let tmp = tempfile::tempdir().unwrap();
@@ -58,9 +68,30 @@ fn track_records_a_complete_run_that_replays_exactly() {
     for f in ["config.toml", "scenario.toml", "summary.json"] {
         assert!(dir.join(f).exists(), "{f}");
     }
+    // Every file is written to a temporary name and renamed: none is left.
+    let leftovers: Vec<_> = walk(&dir).into_iter().filter(|p| p.to_string_lossy().ends_with(".tmp")).collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
     let out = beadtrack(&["replay", dir.to_str().unwrap()]);
     assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stdout).contains("identical"));
+    // A run cut off mid-line (killed while writing) replays up to its last whole frame.
+    let cut = tmp.path().join("cut");
+    std::fs::create_dir_all(cut.join("frames")).unwrap();
+    for f in ["config.toml", "scenario.toml", "run.json"] {
+        std::fs::copy(dir.join(f), cut.join(f)).unwrap();
+    }
+    for i in 0..4 {
+        let name = format!("frames/frame_{i:05}.png");
+        std::fs::copy(dir.join(&name), cut.join(&name)).unwrap();
+    }
+    let whole: String = log.lines().take(3).map(|l| format!("{l}\n")).collect();
+    let fourth = log.lines().nth(3).unwrap();
+    std::fs::write(cut.join("log.jsonl"), format!("{whole}{}", &fourth[..fourth.len() / 2])).unwrap();
+    let out = beadtrack(&["replay", cut.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{}{err}", String::from_utf8_lossy(&out.stdout));
+    assert!(err.contains("line 4 of log.jsonl is cut off") && err.contains("3 complete frames"), "{err}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("3 frames, identical"));
     // A changed frame is reported.
     let f0 = dir.join("frames/frame_00001.png");
     let blank = image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(320, 256, image::Luma([5000]));

@@ -204,6 +204,29 @@ pub(crate) fn decode_tiff_page(
     })
 }
 
+/// Writes `path` so that it is never seen half-written: `write` fills a
+/// temporary file beside it (`.NAME.tmp`), which is then renamed over
+/// `path`. A process killed at any moment (issue #10) leaves the whole old
+/// file, the whole new one, or none, plus at most a stray temporary file.
+/// (Not synced to disk: a power cut may still lose the last files.)
+pub fn write_atomic(path: &Path, write: impl FnOnce(&Path) -> Result<(), FrameIoError>) -> Result<(), FrameIoError> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp"));
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io_err(path, e)
+    })
+}
+
+/// [`write_atomic`] of bytes.
+pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<(), FrameIoError> {
+    write_atomic(path, |tmp| std::fs::write(tmp, bytes).map_err(|e| io_err(tmp, e)))
+}
+
 /// Writes an 8-bit grey PNG.
 pub fn write_png_u8(path: &Path, f: &Frame<u8>) -> Result<(), FrameIoError> {
     let img = image::GrayImage::from_raw(f.width() as u32, f.height() as u32, f.as_slice().to_vec())
@@ -340,6 +363,27 @@ mod tests {
                 assert_eq!(read_frame(&t).unwrap(), f);
             }
         }
+    }
+
+    #[test]
+    fn an_atomic_write_leaves_the_old_file_or_the_new_one_never_a_part() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("summary.json");
+        write_bytes_atomic(&path, b"old").unwrap();
+        // A writer that fails half-way leaves the old file and no temporary.
+        let failed = write_atomic(&path, |tmp| {
+            std::fs::write(tmp, b"ne").unwrap();
+            Err(FrameIoError::Encode { path: tmp.to_path_buf(), message: "disk full".into() })
+        });
+        assert!(failed.is_err());
+        assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        write_bytes_atomic(&path, b"new").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"new");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, ["summary.json"], "no temporary file is left");
+        // A directory that does not exist is a clear error naming the file.
+        let err = write_bytes_atomic(&dir.path().join("no/such.json"), b"x").unwrap_err();
+        assert!(err.to_string().contains("such.json"), "{err}");
     }
 
     #[test]

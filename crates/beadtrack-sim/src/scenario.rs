@@ -340,6 +340,20 @@ impl Scenario {
         let nonneg = |f: &str, v: f64| {
             if v.is_finite() && v >= 0.0 { Ok(()) } else { err(f, format!("must be ≥ 0, got {v}")) }
         };
+        // The name becomes a folder name (`target/runs/NAME-seedN`): it must
+        // not be a path (issue #10: no scenario may make beadtrack write
+        // outside the run directory).
+        let n = &self.name;
+        if n.is_empty()
+            || n.len() > 100
+            || n.starts_with('.')
+            || n.chars().any(|c| c == '/' || c == '\\' || c.is_control())
+        {
+            return err(
+                "name",
+                format!("must be a plain name (no `/`, `\\` or control characters, not starting with `.`), got {n:?}"),
+            );
+        }
         let p = &self.plate;
         pos("plate.width_mm", p.width_mm)?;
         pos("plate.height_mm", p.height_mm)?;
@@ -539,5 +553,19 @@ y_mm = 25.0
 
         let e = Scenario::from_toml("name = \n", "t.toml").unwrap_err();
         assert_eq!(e.line, Some(1), "{e}");
+    }
+
+    #[test]
+    fn a_name_that_is_a_path_is_refused() {
+        let name_line = MINIMAL.lines().find(|l| l.starts_with("name")).unwrap();
+        for bad in ["../../outside", "/etc/cron.d/x", "a\\b", ".hidden", "", "tab\there"] {
+            let toml = MINIMAL.replace(name_line, &format!("name = {bad:?}"));
+            let e = Scenario::from_toml(&toml, "t.toml").unwrap_err();
+            assert_eq!(e.field, "name", "{bad:?}: {e}");
+        }
+        for good in ["seq1a", "edge-end", "my plate 3", "Naht_7.2"] {
+            let toml = MINIMAL.replace(name_line, &format!("name = {good:?}"));
+            assert_eq!(Scenario::from_toml(&toml, "t.toml").unwrap().name, good);
+        }
     }
 }
