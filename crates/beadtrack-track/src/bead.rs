@@ -828,22 +828,10 @@ impl BeadTracker {
         self.go(d, view, to)
     }
 
-    /// Decides on one frame of `width × height` pixels taken at `pose`.
-    pub fn step(
-        &mut self,
-        det: &BeadDetection,
-        stages: &StageImages,
-        width: usize,
-        height: usize,
-        pose: Pose,
-    ) -> Decision {
-        let mut d = Decision::default();
-        self.step_into(det, stages, width, height, pose, &mut d);
-        d
-    }
-
-    /// [`BeadTracker::step`] into `d`, reusing its memory and the
-    /// tracker's: a frame that follows the bead allocates nothing once warm.
+    /// Decides on one frame of `width × height` pixels taken at `pose`,
+    /// into `d`, reusing its memory and the tracker's: a frame that follows
+    /// the bead allocates nothing once warm. ([`crate::run::Tracker::decide`]
+    /// gives a new decision instead.)
     pub fn step_into(
         &mut self,
         det: &BeadDetection,
@@ -855,12 +843,13 @@ impl BeadTracker {
     ) {
         let mut bufs = std::mem::take(&mut self.bufs);
         d.reset(Action::Move);
-        self.decide(det, stages, width, height, pose, d, &mut bufs);
+        self.decide_with(det, stages, width, height, pose, d, &mut bufs);
         self.bufs = bufs;
     }
 
+    /// [`BeadTracker::step_into`] with the step's buffers taken out of `self`.
     #[allow(clippy::too_many_arguments)]
-    fn decide(
+    fn decide_with(
         &mut self,
         det: &BeadDetection,
         stages: &StageImages,
@@ -1132,6 +1121,7 @@ impl BeadTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run::Tracker;
     use beadtrack_core::{DetectionMode, NoBeadReason, Roi};
 
     const W: usize = 320;
@@ -1173,7 +1163,7 @@ mod tests {
     ) -> Vec<Decision> {
         let mut out = Vec::new();
         for _ in 0..frames {
-            let d = t.step(&det(), &frame(*pose, end_x, visible(*pose)), W, H, *pose);
+            let d = t.decide(&det(), &frame(*pose, end_x, visible(*pose)), W, H, *pose);
             *pose = pose.moved(d.command);
             let stop = d.stop.is_some();
             out.push(d);
@@ -1237,16 +1227,16 @@ mod tests {
     #[test]
     fn bad_frames_give_no_bead_not_a_panic() {
         let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
-        let d = t.step(&det(), &StageImages::default(), W, H, Pose::new(0.0, 0.0, 0.0));
+        let d = t.decide(&det(), &StageImages::default(), W, H, Pose::new(0.0, 0.0, 0.0));
         assert_eq!(d.stop, Some(StopReason::NoBead));
         let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
         let black =
             StageImages { median: Frame::filled(W, H, 0), morph: Frame::filled(W, H, 0), ..StageImages::default() };
-        assert_eq!(t.step(&det(), &black, W, H, Pose::new(0.0, 0.0, 0.0)).stop, Some(StopReason::NoBead));
+        assert_eq!(t.decide(&det(), &black, W, H, Pose::new(0.0, 0.0, 0.0)).stop, Some(StopReason::NoBead));
         let white =
             StageImages { median: Frame::filled(W, H, 255), morph: Frame::filled(W, H, 255), ..StageImages::default() };
         let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
-        assert_eq!(t.step(&det(), &white, W, H, Pose::new(0.0, 0.0, 0.0)).stop, Some(StopReason::NoBead));
+        assert_eq!(t.decide(&det(), &white, W, H, Pose::new(0.0, 0.0, 0.0)).stop, Some(StopReason::NoBead));
     }
 
     #[test]
