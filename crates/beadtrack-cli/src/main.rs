@@ -4,6 +4,7 @@ mod bench;
 mod config_doc;
 mod convert;
 mod detect;
+mod faults;
 mod measure;
 mod overlay;
 mod plate;

@@ -6,7 +6,6 @@
 //! x to the right, y down (pixel (i, j) covers i·S..(i+1)·S mm, its centre at
 //! (i + ½)·S); the camera's image axes are the plate's.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -75,7 +74,7 @@ impl Window {
 }
 
 impl FrameSource for Window {
-    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String> {
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, beadtrack_track::run::CaptureError> {
         let (s, c) = pose.theta_deg.to_radians().sin_cos();
         let k = self.mm_per_px / self.plate_mm_per_px;
         let (cx, cy) = (pose.x_mm / self.plate_mm_per_px - 0.5, pose.y_mm / self.plate_mm_per_px - 0.5);
@@ -105,7 +104,7 @@ impl FrameSource for Window {
                 px.push(g.round().clamp(0.0, 65535.0) as u16);
             }
         }
-        Frame::from_vec(self.w, self.h, px).map(AnyFrame::U16).map_err(|e| e.to_string())
+        Frame::from_vec(self.w, self.h, px).map(AnyFrame::U16).map_err(|e| e.to_string().into())
     }
 }
 
@@ -233,16 +232,11 @@ pub fn run(
         let c = cancel.clone();
         let _ = ctrlc::set_handler(move || c.store(true, Ordering::Relaxed));
     }
-    let mut log = std::io::BufWriter::new(std::fs::File::create(dir.join("log.jsonl"))?);
-    let frames_dir = dir.join("frames");
+    let mut recorder = crate::track::RunRecorder::create(&dir)?;
     let mut offsets = Vec::new();
     let mut poses = Vec::new();
     let mut to_end = f64::NAN;
     let outcome = run::run_loop(&mut source, &mut detector, tracker.as_mut(), &mut robot, &cancel, |step, frame| {
-        if let AnyFrame::U16(f) = frame {
-            crate::track::write_run_frame(&frames_dir.join(crate::track::frame_name(step.index)), f)
-                .map_err(|e| e.to_string())?;
-        }
         let t = axis.as_ref().map(|a| {
             let n = a.nearest([step.pose.x_mm, step.pose.y_mm]);
             let end = a.point_at(a.length_mm());
@@ -254,9 +248,8 @@ pub fn run(
         }
         poses.push([step.pose.x_mm, step.pose.y_mm]);
         let truth_json = t.map(|(d, e, _)| json!({ "offset_mm": d, "distance_to_end_mm": e }));
-        writeln!(log, "{}", json!({ "step": step, "truth": truth_json }))
-            .and_then(|_| log.flush())
-            .map_err(|e| e.to_string())
+        let image = if let AnyFrame::U16(f) = frame { Some(f) } else { None };
+        recorder.record(step.index, image, &json!({ "step": step, "truth": truth_json }))
     });
     let rest = if offsets.len() > 1 { &offsets[1..] } else { &offsets[..] };
     let n = rest.len().max(1) as f64;
@@ -270,7 +263,7 @@ pub fn run(
         "stop_reason": outcome.stop.name(), "stop": outcome.stop,
         "poses_mm": poses, "offsets_mm": offsets, "run_dir": dir.display().to_string(),
     });
-    crate::track::write_run_file(&dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    crate::track::write_summary(&dir, &summary, &outcome.stop)?;
     let picture = p.overlay.clone().unwrap_or_else(|| dir.join("path.png"));
     draw_path(&picture, &source.plate, p.mm_per_px, &poses, truth.as_deref(), (cw_mm, ch_mm))?;
     if json_out {

@@ -10,7 +10,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result, bail};
 use beadtrack_core::{AnyFrame, Pose};
 use beadtrack_sim::{GroundTruth, SimRobot, Simulator};
-use beadtrack_track::run::{self, FrameSource, ReplayRobot, Step};
+use beadtrack_track::faults::{FaultLog, FaultyRobot, FaultySource, LoopFaults};
+use beadtrack_track::run::{self, CaptureError, FrameSource, ReplayRobot, Step};
 use beadtrack_track::{BeadConfig, BeadTracker, Calibration, StopReason, ThesisTracker, Tracker, TrackerConfig};
 use beadtrack_vision::{DetectConfig, Detector};
 use clap::{Args, ValueEnum};
@@ -129,7 +130,7 @@ struct SimSource<'a> {
 }
 
 impl FrameSource for SimSource<'_> {
-    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String> {
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, CaptureError> {
         Ok(AnyFrame::U16(self.sim.render(pose, self.seed, index)))
     }
 }
@@ -140,8 +141,8 @@ struct DirSource {
 }
 
 impl FrameSource for DirSource {
-    fn capture(&mut self, _pose: Pose, index: u64) -> Result<AnyFrame, String> {
-        beadtrack_io::read_frame(&self.dir.join(frame_name(index))).map_err(|e| e.to_string())
+    fn capture(&mut self, _pose: Pose, index: u64) -> Result<AnyFrame, CaptureError> {
+        beadtrack_io::read_frame(&self.dir.join(frame_name(index))).map_err(|e| e.to_string().into())
     }
 }
 
@@ -186,7 +187,7 @@ pub struct Summary {
     pub run_dir: Option<String>,
 }
 
-fn summarise(
+pub(crate) fn summarise(
     scenario: &str,
     seed: u64,
     tracker: TrackerArg,
@@ -235,6 +236,17 @@ pub(crate) struct Job {
     robot: JobRobot,
     seed: u64,
     pub(crate) calibration: Calibration,
+    /// Faults to inject (`--faults`, `eval --faults`), within `[robot.safety]`'s per-frame caps.
+    pub(crate) faults: Option<(LoopFaults, beadtrack_robot::Safety)>,
+    /// The faults injected.
+    pub(crate) fault_log: FaultLog,
+}
+
+impl Job {
+    /// The simulator of the run.
+    pub(crate) fn sim(&self) -> &Simulator {
+        &self.sim
+    }
 }
 
 pub(crate) fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64, kind: TrackerArg) -> Result<Job> {
@@ -245,7 +257,17 @@ pub(crate) fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64,
     let robot = SimRobot::new(sim.scenario(), start, seed);
     let detector = Detector::new(kind.detect_config(cfg)).context("invalid detection config")?;
     let tracker = kind.build(cfg, calibration.clone());
-    Ok(Job { sim, detector, tracker, tracker_kind: kind, robot: JobRobot::Sim(robot), seed, calibration })
+    Ok(Job {
+        sim,
+        detector,
+        tracker,
+        tracker_kind: kind,
+        robot: JobRobot::Sim(robot),
+        seed,
+        calibration,
+        faults: None,
+        fault_log: FaultLog::default(),
+    })
 }
 
 /// Runs one job; `record` also sees the ground truth.
@@ -255,18 +277,27 @@ pub(crate) fn run_job(
     mut record: impl FnMut(&Step, &AnyFrame, &GroundTruth) -> Result<(), String>,
 ) -> (Vec<(Step, GroundTruth)>, run::Outcome) {
     let mut steps = Vec::new();
-    let Job { sim, detector, tracker, robot, seed, .. } = job;
+    let Job { sim, detector, tracker, robot, seed, faults, fault_log, .. } = job;
     let tracker: &mut dyn Tracker = tracker.as_mut();
     // The simulator renders through a mutable borrow; truth needs a shared one,
     // so truths are computed from a clone of the (immutable) scenario geometry.
     let truth_sim = sim.clone();
     let mut source = SimSource { sim, seed: *seed };
-    let outcome = run::run_loop(&mut source, detector, tracker, robot, cancel, |step, frame| {
+    let mut each = |step: &Step, frame: &AnyFrame| {
         let truth = truth_sim.truth(step.pose);
         record(step, frame, &truth)?;
         steps.push((step.clone(), truth));
         Ok(())
-    });
+    };
+    let outcome = match faults {
+        None => run::run_loop(&mut source, detector, tracker, robot, cancel, &mut each),
+        Some((f, safety)) => {
+            let mut source = FaultySource::new(source, *f, fault_log.clone());
+            let mut robot =
+                FaultyRobot::new(crate::faults::Capped { inner: robot, safety: *safety }, *f, fault_log.clone());
+            run::run_loop(&mut source, detector, tracker, &mut robot, cancel, &mut each)
+        }
+    };
     (steps, outcome)
 }
 
@@ -352,6 +383,17 @@ pub struct TrackArgs {
     /// Write the run's HTML report (report.html in the run directory) at the end.
     #[arg(long)]
     report: bool,
+    /// Inject faults into the loop, e.g. `drop=0.2,stale=0.1,late_frames=2`:
+    /// drop, duplicate, stale (probabilities per frame), late_frames,
+    /// move_error (fraction of the move), move_error_mm, refuse_move (its
+    /// number), seed. Moves are then capped by `[robot.safety]` as a real link
+    /// caps them; each fault is logged (log.jsonl `faults`, faults.json).
+    #[arg(long, value_name = "SPEC", value_parser = parse_faults, conflicts_with_all = ["plate_image", "robot"])]
+    faults: Option<LoopFaults>,
+}
+
+fn parse_faults(s: &str) -> Result<LoopFaults, String> {
+    LoopFaults::parse(s)
 }
 
 pub(crate) fn fresh_dir(base: PathBuf) -> Result<PathBuf> {
@@ -404,6 +446,71 @@ pub(crate) fn write_run_file(path: &Path, text: impl AsRef<[u8]>) -> Result<()> 
 /// Writes one recorded frame atomically: every logged frame's image is whole.
 pub(crate) fn write_run_frame(path: &Path, f: &beadtrack_core::Frame<u16>) -> Result<(), beadtrack_io::FrameIoError> {
     beadtrack_io::write_atomic(path, |tmp| beadtrack_io::write_png_u16(tmp, f))
+}
+
+/// Records a run's frames and log.jsonl (issue #10). A frame is recorded
+/// when its line is in the log: its image is written first (atomically), then
+/// the line appended in one write, unbuffered, so that a process killed at any
+/// moment loses nothing it logged. If the line cannot be written (a full
+/// disk), the log is cut back to its last whole line and the image removed:
+/// the directory stays consistent. A kill between the two leaves at most one
+/// image past the log's last frame, the frame in flight, which readers ignore.
+pub(crate) struct RunRecorder {
+    log: std::fs::File,
+    log_path: PathBuf,
+    log_len: u64,
+    frames: PathBuf,
+}
+
+impl RunRecorder {
+    /// Starts `dir/log.jsonl` (a fresh run directory, see [`fresh_dir`]).
+    pub(crate) fn create(dir: &Path) -> Result<RunRecorder> {
+        let log_path = dir.join("log.jsonl");
+        let log = std::fs::OpenOptions::new()
+            .create_new(true)
+            .append(true)
+            .open(&log_path)
+            .with_context(|| format!("cannot create {}", log_path.display()))?;
+        Ok(RunRecorder { log, log_path, log_len: 0, frames: dir.join("frames") })
+    }
+
+    /// Records frame `index`: its image, when it has one, then its log line.
+    pub(crate) fn record(
+        &mut self,
+        index: u64,
+        image: Option<&beadtrack_core::Frame<u16>>,
+        line: &Value,
+    ) -> Result<(), String> {
+        let path = self.frames.join(frame_name(index));
+        if let Some(f) = image {
+            write_run_frame(&path, f).map_err(|e| e.to_string())?;
+        }
+        let mut text = line.to_string();
+        text.push('\n');
+        if let Err(e) = self.log.write_all(text.as_bytes()) {
+            let _ = self.log.set_len(self.log_len);
+            if image.is_some() {
+                let _ = std::fs::remove_file(&path);
+            }
+            return Err(format!("cannot append frame {index} to {}: {e}", self.log_path.display()));
+        }
+        self.log_len += text.len() as u64;
+        Ok(())
+    }
+}
+
+/// Writes summary.json; when the run already stopped on an error, a failure
+/// here is told with it, not instead of it.
+pub(crate) fn write_summary(dir: &Path, summary: &impl Serialize, stop: &StopReason) -> Result<()> {
+    let result = write_run_file(&dir.join("summary.json"), serde_json::to_string_pretty(summary)?);
+    match (result, stop) {
+        (Err(e), StopReason::FrameError { message }) => Err(anyhow::anyhow!(
+            "the run stopped early: {message}; and summary.json could not be written ({e:#}); \
+             {} holds every frame up to the last line of its log.jsonl",
+            dir.display()
+        )),
+        (r, _) => r,
+    }
 }
 
 /// Runs `beadtrack track`.
@@ -461,6 +568,11 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         }
         job.robot = JobRobot::connect(&a.robot, a.egm_mode.unwrap_or(EgmModeArg::Pose), &link, sim)?;
     }
+    if let Some(f) = a.faults {
+        job.faults = Some((LoopFaults { seed: f.seed ^ a.seed, ..f }, cfg.robot.safety));
+    }
+    let fault_log = job.fault_log.clone();
+    let mut faults_logged = 0;
     let robot_events = job.robot.event_tap();
     let dir =
         fresh_dir(a.out.clone().unwrap_or_else(|| PathBuf::from(format!("target/runs/{scenario}-seed{}", a.seed))))?;
@@ -485,20 +597,20 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         format!("{:?}", a.tracker).to_lowercase(),
         dir.display()
     );
-    let mut log = std::io::BufWriter::new(std::fs::File::create(dir.join("log.jsonl"))?);
-    let frames_dir = dir.join("frames");
+    let mut recorder = RunRecorder::create(&dir)?;
     let (steps, outcome) = run_job(&mut job, &cancel, |step, frame, truth| {
-        let path = frames_dir.join(frame_name(step.index));
-        match frame {
-            AnyFrame::U16(f) => write_run_frame(&path, f).map_err(|e| e.to_string())?,
-            _ => return Err("the simulator gives 16-bit frames".into()),
-        }
+        let AnyFrame::U16(image) = frame else { return Err("the simulator gives 16-bit frames".into()) };
         let mut line = json!({ "step": step, "truth": truth });
         let events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
         if !events.is_empty() {
             line["robot_events"] = json!(events);
         }
-        writeln!(log, "{line}").and_then(|_| log.flush()).map_err(|e| e.to_string())?;
+        let faults = fault_log.since(faults_logged);
+        if !faults.is_empty() {
+            faults_logged += faults.len();
+            line["faults"] = json!(faults);
+        }
+        recorder.record(step.index, Some(image), &line)?;
         bar.set_position(step.index + 1);
         bar.set_message(format!("offset {:.2} mm  {}", truth.offset_mm, step.decision.action));
         tracing::debug!(
@@ -543,7 +655,11 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     }
     let mut summary = summarise(&scenario, a.seed, job.tracker_kind, &job.sim, &steps, &outcome);
     summary.run_dir = Some(dir.display().to_string());
-    write_run_file(&dir.join("summary.json"), serde_json::to_string_pretty(&summary)?)?;
+    if job.faults.is_some() {
+        // Every injected fault, with those after the last logged frame (a refused move).
+        write_run_file(&dir.join("faults.json"), serde_json::to_string_pretty(&fault_log.events())?)?;
+    }
+    write_summary(&dir, &summary, &outcome.stop)?;
     if outcome.frames == 0 {
         bail!("the run took no frame: {}; {} holds its config and an empty log", outcome.stop, dir.display());
     }
@@ -740,6 +856,7 @@ fn thesis_mean_mm(scenario: &str) -> Option<f64> {
   beadtrack eval                              every built-in scenario, 5 seeds
   beadtrack eval --report                     ... and the HTML report, target/eval/report.html
   beadtrack eval --seeds 10 --scenarios seq1a,seq2a --out target/eval
+  beadtrack eval --faults --seeds 3           accuracy under each injected fault (faults.json)
 
 Prints one row per scenario with the thesis's mean offset beside ours, and
 writes eval.json, eval.csv and an offset-per-image plot per scenario
@@ -748,25 +865,30 @@ is excluded, as in the thesis. Runs in parallel on all cores.")]
 pub struct EvalArgs {
     /// Seeds per scenario (0..N).
     #[arg(long, default_value_t = 5)]
-    seeds: u64,
+    pub(crate) seeds: u64,
     /// Scenarios (default: every built-in one).
     #[arg(long, value_delimiter = ',')]
-    scenarios: Vec<String>,
+    pub(crate) scenarios: Vec<String>,
     /// Job config; default configs/track.toml.
     #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
+    pub(crate) config: Option<PathBuf>,
     /// Output folder.
     #[arg(long, value_name = "DIR", default_value = "target/eval")]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Print the table as JSON instead.
     #[arg(long)]
-    json: bool,
+    pub(crate) json: bool,
     /// Trackers to compare.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "thesis,beadtrack")]
-    trackers: Vec<TrackerArg>,
+    pub(crate) trackers: Vec<TrackerArg>,
     /// Write the HTML report (report.html in --out) at the end.
     #[arg(long)]
-    report: bool,
+    pub(crate) report: bool,
+    /// Instead of the accuracy table, the accuracy under injected faults:
+    /// dropped, duplicated, stale and late frames, moves executed with
+    /// errors, a refused move (one row each, `--trackers beadtrack` unless given).
+    #[arg(long)]
+    pub(crate) faults: bool,
 }
 
 /// The closed-loop runs of an evaluation, `(scenario index, seed, tracker)`
@@ -794,6 +916,9 @@ pub fn run_closed_loops(
 
 /// Runs `beadtrack eval`.
 pub fn eval(a: EvalArgs) -> Result<ExitCode> {
+    if a.faults {
+        return crate::faults::eval(&a);
+    }
     let cfg = JobConfig::load(a.config.as_deref())?;
     let names: Vec<String> = if a.scenarios.is_empty() {
         beadtrack_sim::library::BUILT_IN.iter().map(|(n, _)| n.to_string()).collect()

@@ -377,3 +377,117 @@ fn max_images_is_the_number_of_images_for_both_trackers() {
         assert_eq!(s["stop_reason"], "max_images", "{tracker}: {s}");
     }
 }
+
+/// Checks a run directory as a killed or failed run leaves it: every logged
+/// frame has a whole image, every image has its log line except at most the
+/// frame in flight (the one after the last logged), and no temporary file
+/// but the one of that frame. Returns the number of frames logged.
+fn check_consistent(dir: &std::path::Path) -> usize {
+    let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap_or_default();
+    let whole: Vec<&str> = log.split_inclusive('\n').filter(|l| l.ends_with('\n')).collect();
+    let logged: Vec<u64> =
+        whole.iter().map(|l| serde_json::from_str::<Value>(l).unwrap()["step"]["index"].as_u64().unwrap()).collect();
+    assert_eq!(logged, (0..logged.len() as u64).collect::<Vec<_>>(), "{}: log out of order", dir.display());
+    let in_flight = logged.len() as u64;
+    for &k in &logged {
+        let image = dir.join(format!("frames/frame_{k:05}.png"));
+        beadtrack_io::read_frame(&image).unwrap_or_else(|e| panic!("logged frame {k} without a whole image: {e}"));
+    }
+    let frames = dir.join("frames");
+    for f in std::fs::read_dir(&frames).into_iter().flatten() {
+        let name = f.unwrap().file_name().into_string().unwrap();
+        let k: u64 = name
+            .trim_start_matches('.')
+            .trim_start_matches("frame_")
+            .split('.')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap_or_else(|_| panic!("a stray file {name}"));
+        assert!(k <= in_flight, "{name}: an image two frames past the log (logged {in_flight})");
+        if name.starts_with('.') {
+            assert_eq!(k, in_flight, "a leftover temporary {name}");
+        }
+    }
+    logged.len()
+}
+
+/// `kill -9` at random moments of a real `beadtrack track` run (issue #10):
+/// nothing the log holds is lost, and the run directory replays. 12 trials
+/// here; `BEADTRACK_KILL_TRIALS=50 cargo test -p beadtrack-cli --test
+/// track_cli killed` for the README's figure.
+#[test]
+fn killed_runs_keep_every_logged_frame() {
+    let trials: u64 = std::env::var("BEADTRACK_KILL_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(12);
+    let tmp = tempfile::tempdir().unwrap();
+    // How long a whole run takes here, to spread the kills over it.
+    let t0 = std::time::Instant::now();
+    let whole = tmp.path().join("whole");
+    ok_json(&beadtrack(&["track", "--json", "--out", whole.to_str().unwrap()]));
+    let span_ms = t0.elapsed().as_millis() as u64;
+    let (mut killed, mut logged_total, mut cut_lines) = (0, 0, 0);
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    for trial in 0..trials {
+        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        let at_ms = (state >> 33) % span_ms.max(1);
+        let dir = tmp.path().join(format!("run{trial}"));
+        let mut child = Command::new(env!("CARGO_BIN_EXE_beadtrack"))
+            .args(["track", "--json", "--out", dir.to_str().unwrap()])
+            .current_dir(repo())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(at_ms));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap(); // SIGKILL
+            killed += 1;
+        }
+        child.wait().unwrap();
+        if !dir.join("log.jsonl").exists() {
+            continue; // killed before the log was started
+        }
+        let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
+        cut_lines += usize::from(!log.is_empty() && !log.ends_with('\n'));
+        let n = check_consistent(&dir);
+        logged_total += n;
+        if n > 0 && trial % 4 == 0 {
+            let out = beadtrack(&["replay", dir.to_str().unwrap()]);
+            assert!(out.status.success(), "replay of {}: {}", dir.display(), String::from_utf8_lossy(&out.stdout));
+        }
+    }
+    eprintln!(
+        "{trials} trials, {killed} killed mid-run, {logged_total} logged frames all whole, {cut_lines} cut-off log lines"
+    );
+    assert!(killed * 2 >= trials, "only {killed} of {trials} runs were killed mid-run");
+}
+
+/// A disk that fills during a run (here the file-size limit, RLIMIT_FSIZE,
+/// with SIGXFSZ ignored so that writes fail with EFBIG): the run ends with an
+/// error naming what it could not write, and the directory stays consistent.
+#[test]
+fn a_full_disk_ends_the_run_with_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    // 132 blocks of 1 kB (bash): every frame image (< 131 kB) fits, the log
+    // (about 4 kB a frame) does not.
+    let script = format!(
+        "trap '' XFSZ; ulimit -f 132; exec '{}' track --json --out '{}'",
+        env!("CARGO_BIN_EXE_beadtrack"),
+        dir.display()
+    );
+    let out = Command::new("bash").args(["-c", &script]).current_dir(repo()).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a full disk went unnoticed: {stderr}");
+    assert!(stderr.contains("File too large"), "{stderr}");
+    assert!(stderr.contains("the run stopped early"), "{stderr}");
+    let n = check_consistent(&dir);
+    assert!(n > 10, "only {n} frames logged");
+    let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
+    assert!(log.ends_with('\n'), "the log was left with a cut-off line");
+    assert_eq!(std::fs::read_dir(dir.join("frames")).unwrap().count(), n, "an image without its log line");
+    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["images"], n as u64);
+    let replay = beadtrack(&["replay", dir.to_str().unwrap()]);
+    assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stdout));
+}

@@ -98,3 +98,16 @@ pub trait RobotLink {
     /// the default ignores it.
     fn bead_axis(&mut self, _axis_mm: [f64; 2], _heading_deg: f64) {}
 }
+
+/// A borrowed robot is a robot (for wrappers such as the fault injector).
+impl<T: RobotLink + ?Sized> RobotLink for &mut T {
+    fn current_pose(&mut self) -> Result<Pose, RobotError> {
+        (**self).current_pose()
+    }
+    fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
+        (**self).send_move(m)
+    }
+    fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
+        (**self).bead_axis(axis_mm, heading_deg);
+    }
+}

@@ -705,16 +705,20 @@ impl BeadTracker {
             let delta = [here[0] - last[0], here[1] - last[1]];
             // The oldest j moves have landed if the pose moved by about their
             // sum (a robot's execution error is far below the tolerance).
+            // The best j is the one whose sum the pose is nearest; it
+            // counts if within half its length (execution errors of 10 %
+            // and more are common, `eval --faults`), which still tells a
+            // robot that has not moved (j = 0 is nearer) from one that has.
             let mut sum = [0.0, 0.0];
-            let mut best = (0usize, delta[0].hypot(delta[1]));
+            let mut best = (0usize, delta[0].hypot(delta[1]), 0.0);
             for (j, (m, _)) in self.pending.iter().enumerate() {
                 sum = [sum[0] + m[0], sum[1] + m[1]];
                 let miss = (delta[0] - sum[0]).hypot(delta[1] - sum[1]);
                 if miss < best.1 {
-                    best = (j + 1, miss);
+                    best = (j + 1, miss, sum[0].hypot(sum[1]));
                 }
             }
-            let tol = (0.25 * sum[0].hypot(sum[1]).min(delta[0].hypot(delta[1]))).max(0.5);
+            let tol = (0.5 * best.2.min(delta[0].hypot(delta[1]))).max(0.5);
             if best.0 > 0 && best.1 <= tol {
                 self.pending.drain(..best.0);
             }

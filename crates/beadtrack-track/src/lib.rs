@@ -24,6 +24,7 @@
 pub mod bead;
 pub mod calibration;
 pub mod decision;
+pub mod faults;
 pub mod filter;
 pub mod measure;
 pub mod run;

@@ -91,9 +91,29 @@ impl Tracker for BeadTracker {
 
 /// Where frames come from: the simulator, a camera, or a recorded run.
 pub trait FrameSource {
-    /// The frame taken at `pose`; `index` counts frames from 0.
-    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String>;
+    /// The frame taken at `pose`; `index` counts the frames recorded before
+    /// it (a missed capture is asked again with the same index).
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, CaptureError>;
 }
+
+/// Why a capture gave no frame.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CaptureError {
+    /// No frame this time (a dropped frame, a camera timeout): the loop
+    /// holds, sends nothing, and asks again, up to [`MAX_MISSED_IN_A_ROW`].
+    Missed(String),
+    /// The source cannot go on (a broken file, a camera gone): the run stops.
+    Failed(String),
+}
+
+impl From<String> for CaptureError {
+    fn from(message: String) -> Self {
+        CaptureError::Failed(message)
+    }
+}
+
+/// Captures missed in a row before the run stops (`frame_error`).
+pub const MAX_MISSED_IN_A_ROW: u32 = 10;
 
 /// One step of a run, as recorded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,6 +130,13 @@ pub struct Step {
     pub detection: BeadDetection,
     /// What the tracker decided.
     pub decision: Decision,
+    /// Captures that gave no frame just before this one (the loop held).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub missed_before: u32,
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 impl Step {
@@ -126,6 +153,7 @@ impl Step {
                 beadtrack_core::NoBeadReason::ConstantFrame,
             ),
             decision: Decision::default(),
+            missed_before: 0,
         }
     }
 }
@@ -197,6 +225,7 @@ pub fn run_loop<S: FrameSource, R: RobotLink + ?Sized>(
     let mut index = 0u64;
     // One step, refilled every frame: detection and decision reuse their memory.
     let mut step = Step::empty();
+    let mut missed = 0u32;
     loop {
         let end = |stop: StopReason, frames: u64| Outcome { stop, frames };
         if cancel.load(Ordering::Relaxed) {
@@ -208,13 +237,23 @@ pub fn run_loop<S: FrameSource, R: RobotLink + ?Sized>(
         };
         let frame = match source.capture(pose, index) {
             Ok(f) => f,
-            Err(message) => return end(StopReason::FrameError { message }, index),
+            Err(CaptureError::Missed(message)) => {
+                missed += 1;
+                if missed >= MAX_MISSED_IN_A_ROW {
+                    let message = format!("{missed} captures in a row gave no frame; the last: {message}");
+                    return end(StopReason::FrameError { message }, index);
+                }
+                continue;
+            }
+            Err(CaptureError::Failed(message)) => return end(StopReason::FrameError { message }, index),
         };
         if let Err(e) = process_frame(detector, tracker, &frame, pose, index, &mut step) {
             return end(StopReason::FrameError { message: e.to_string() }, index);
         }
+        step.missed_before = std::mem::take(&mut missed);
         if let Err(message) = record(&step, &frame) {
-            return end(StopReason::FrameError { message: format!("recording: {message}") }, index + 1);
+            // Not recorded: the frame does not count.
+            return end(StopReason::FrameError { message: format!("recording: {message}") }, index);
         }
         index += 1;
         if let Some(s) = &step.decision.state
@@ -273,7 +312,7 @@ mod tests {
 
     struct Flat;
     impl FrameSource for Flat {
-        fn capture(&mut self, _: Pose, _: u64) -> Result<AnyFrame, String> {
+        fn capture(&mut self, _: Pose, _: u64) -> Result<AnyFrame, CaptureError> {
             Ok(AnyFrame::U16(Frame::filled(64, 48, 5000)))
         }
     }
@@ -281,7 +320,7 @@ mod tests {
     /// A diagonal bright band: a bead in every frame.
     struct Band;
     impl FrameSource for Band {
-        fn capture(&mut self, _: Pose, _: u64) -> Result<AnyFrame, String> {
+        fn capture(&mut self, _: Pose, _: u64) -> Result<AnyFrame, CaptureError> {
             let (w, h) = (160, 128);
             let data = (0..w * h)
                 .map(|i| {
@@ -350,5 +389,50 @@ mod tests {
             Ok(())
         });
         assert_eq!((out.stop, out.frames), (StopReason::Cancelled, 2));
+    }
+
+    /// Band frames, with the captures `missing` names missed.
+    struct Gappy {
+        captures: u64,
+        missing: fn(u64) -> bool,
+    }
+    impl FrameSource for Gappy {
+        fn capture(&mut self, p: Pose, k: u64) -> Result<AnyFrame, CaptureError> {
+            self.captures += 1;
+            if (self.missing)(self.captures - 1) {
+                return Err(CaptureError::Missed("dropped for the test".into()));
+            }
+            Band.capture(p, k)
+        }
+    }
+
+    #[test]
+    fn a_missed_capture_holds_and_is_counted_on_the_next_frame() {
+        let (mut d, mut t) = parts();
+        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let mut src = Gappy { captures: 0, missing: |c| c == 1 || c == 2 };
+        let mut steps = Vec::new();
+        let out = run_loop(&mut src, &mut d, &mut t, &mut r, &AtomicBool::new(false), |s, _| {
+            steps.push((s.index, s.missed_before, s.pose));
+            Ok(())
+        });
+        assert!(out.frames >= 2, "{out:?}");
+        assert_eq!((steps[0].0, steps[0].1), (0, 0));
+        // Captures 1 and 2 gave nothing: frame 1 follows them, numbered 1.
+        assert_eq!((steps[1].0, steps[1].1), (1, 2));
+        assert!(steps[2..].iter().all(|s| s.1 == 0));
+    }
+
+    #[test]
+    fn a_camera_that_gives_nothing_stops_the_run_after_max_missed() {
+        let (mut d, mut t) = parts();
+        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let mut src = Gappy { captures: 0, missing: |c| c >= 1 };
+        let out = run_loop(&mut src, &mut d, &mut t, &mut r, &AtomicBool::new(false), |_, _| Ok(()));
+        assert!(
+            matches!(out.stop, StopReason::FrameError { ref message } if message.contains("10 captures in a row")),
+            "{out:?}"
+        );
+        assert_eq!((out.frames, src.captures), (1, 1 + u64::from(MAX_MISSED_IN_A_ROW)));
     }
 }

@@ -21,7 +21,7 @@ static ALLOC: dhat::Alloc = dhat::Alloc;
 struct Sim<'a>(&'a mut Simulator);
 
 impl FrameSource for Sim<'_> {
-    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String> {
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, beadtrack_track::run::CaptureError> {
         Ok(AnyFrame::U16(self.0.render(pose, 0, index)))
     }
 }

@@ -13,7 +13,7 @@ use beadtrack_vision::{DetectConfig, Detector};
 struct Sim<'a>(&'a mut Simulator, u64);
 
 impl FrameSource for Sim<'_> {
-    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, String> {
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, beadtrack_track::run::CaptureError> {
         Ok(AnyFrame::U16(self.0.render(pose, self.1, index)))
     }
 }

@@ -1,0 +1,225 @@
+//! `beadtrack eval --faults` (issue #10): the closed loop on the simulated
+//! plates under each injected fault — dropped, duplicated, stale and late
+//! frames, moves executed with errors, a refused move — with the accuracy,
+//! how each run ended, and whether every move stayed within the per-frame
+//! caps of `[robot.safety]`, which a fault run enforces as a real link does.
+
+use std::collections::BTreeMap;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result, bail};
+use beadtrack_core::{Move, Pose, RobotError, RobotLink};
+use beadtrack_robot::Safety;
+use beadtrack_track::faults::{FaultKind, LoopFaults};
+use serde::Serialize;
+use serde_json::json;
+
+use crate::track::{EvalArgs, JobConfig, TrackerArg, build_job, run_job, summarise};
+
+/// A robot behind the per-frame caps of a real link
+/// ([`Safety::limit_move`]: move length and turn).
+pub(crate) struct Capped<R> {
+    pub(crate) inner: R,
+    pub(crate) safety: Safety,
+}
+
+impl<R: RobotLink> RobotLink for Capped<R> {
+    fn current_pose(&mut self) -> Result<Pose, RobotError> {
+        self.inner.current_pose()
+    }
+    fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
+        let mut events = Vec::new();
+        self.inner.send_move(self.safety.limit_move(m, &mut events))
+    }
+    fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
+        self.inner.bead_axis(axis_mm, heading_deg);
+    }
+}
+
+/// The fault cases of the table, each with its name.
+pub(crate) fn cases() -> Vec<(&'static str, LoopFaults)> {
+    let f = LoopFaults::default();
+    vec![
+        ("none", f),
+        ("drop 10 %", LoopFaults { drop: 0.1, ..f }),
+        ("drop 20 %", LoopFaults { drop: 0.2, ..f }),
+        ("duplicate 10 %", LoopFaults { duplicate: 0.1, ..f }),
+        ("stale 10 %, 1 frame", LoopFaults { stale: 0.1, late_frames: 1, ..f }),
+        ("late 10 %, 3 frames", LoopFaults { stale: 0.1, late_frames: 3, ..f }),
+        ("move error 10 % + 0.2 mm", LoopFaults { move_error: 0.1, move_error_mm: 0.2, ..f }),
+        ("refused move 10", LoopFaults { refuse_move: Some(10), ..f }),
+        (
+            "all at once",
+            LoopFaults { drop: 0.1, duplicate: 0.05, stale: 0.05, move_error: 0.05, move_error_mm: 0.1, ..f },
+        ),
+    ]
+}
+
+/// One run under one fault.
+#[derive(Debug, Serialize)]
+struct FaultRun {
+    case: &'static str,
+    scenario: String,
+    tracker: TrackerArg,
+    seed: u64,
+    images: u64,
+    mean_offset_mm: f64,
+    max_offset_mm: f64,
+    end_error_mm: f64,
+    stop_reason: String,
+    /// Faults injected, by kind.
+    injected: BTreeMap<String, usize>,
+    /// Missed captures the log records (`missed_before`), to match `injected.dropped`.
+    missed_logged: u64,
+    /// The longest move the tracker asked for, mm, and how many exceeded the cap.
+    largest_move_mm: f64,
+    clamped: usize,
+}
+
+/// Runs `beadtrack eval --faults`.
+pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
+    let cfg = JobConfig::load(a.config.as_deref())?;
+    let names: Vec<String> =
+        if a.scenarios.is_empty() { vec!["seq1a".into(), "seq2a".into(), "seq3".into()] } else { a.scenarios.clone() };
+    let scenarios: Vec<beadtrack_sim::Scenario> =
+        names.iter().map(|n| beadtrack_sim::library::get(n)).collect::<Result<_, _>>()?;
+    if a.seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let cases = cases();
+    let mut jobs = Vec::new();
+    for (c, _) in cases.iter().enumerate() {
+        for s in 0..scenarios.len() {
+            for seed in 0..a.seeds {
+                for &t in &a.trackers {
+                    jobs.push((c, s, seed, t));
+                }
+            }
+        }
+    }
+    let bar =
+        crate::progress(Some(jobs.len() as u64), "{bar:40} {pos}/{len} runs under faults  {elapsed_precise}", a.json);
+    let cancel = AtomicBool::new(false);
+    let safety = cfg.robot.safety;
+    use rayon::prelude::*;
+    let runs: Vec<FaultRun> = jobs
+        .par_iter()
+        .map(|&(c, s, seed, tracker)| -> Result<FaultRun> {
+            let (case, faults) = cases[c];
+            let mut job = build_job(scenarios[s].clone(), &cfg, seed, tracker)?;
+            job.faults = Some((LoopFaults { seed, ..faults }, safety));
+            let log = job.fault_log.clone();
+            let (steps, outcome) = run_job(&mut job, &cancel, |_, _, _| Ok(()));
+            bar.inc(1);
+            let summary = summarise(&scenarios[s].name, seed, tracker, job.sim(), &steps, &outcome);
+            let asked: Vec<f64> = steps
+                .iter()
+                .filter(|(st, _)| st.decision.action.sends())
+                .map(|(st, _)| st.decision.command.dx_mm.hypot(st.decision.command.dy_mm))
+                .collect();
+            let mut injected = BTreeMap::new();
+            for kind in
+                [FaultKind::Dropped, FaultKind::Duplicated, FaultKind::Stale, FaultKind::MoveError, FaultKind::Refused]
+            {
+                let n = log.count(kind);
+                if n > 0 {
+                    injected.insert(serde_json::to_value(kind)?.as_str().unwrap_or("?").to_string(), n);
+                }
+            }
+            Ok(FaultRun {
+                case,
+                scenario: summary.scenario,
+                tracker,
+                seed,
+                images: summary.images,
+                mean_offset_mm: summary.mean_offset_mm,
+                max_offset_mm: summary.max_offset_mm,
+                end_error_mm: summary.end_error_mm,
+                stop_reason: summary.stop_reason,
+                injected,
+                missed_logged: steps.iter().map(|(st, _)| u64::from(st.missed_before)).sum(),
+                largest_move_mm: asked.iter().copied().fold(0.0, f64::max),
+                clamped: asked.iter().filter(|&&l| l > safety.max_move_per_frame_mm).count(),
+            })
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    let mut rows = Vec::new();
+    for (case, _) in &cases {
+        for &tracker in &a.trackers {
+            let rs: Vec<&FaultRun> = runs.iter().filter(|r| r.case == *case && r.tracker == tracker).collect();
+            let n = rs.len().max(1) as f64;
+            let finite_mean = |f: fn(&FaultRun) -> f64| {
+                let v: Vec<f64> = rs.iter().map(|r| f(r)).filter(|v| v.is_finite()).collect();
+                if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 }
+            };
+            let mut stops: BTreeMap<&str, usize> = BTreeMap::new();
+            let mut injected: BTreeMap<&str, usize> = BTreeMap::new();
+            for r in &rs {
+                *stops.entry(&r.stop_reason).or_default() += 1;
+                for (k, v) in &r.injected {
+                    *injected.entry(k).or_default() += v;
+                }
+            }
+            rows.push(json!({
+                "case": case,
+                "tracker": tracker,
+                "runs": rs.len(),
+                "images": rs.iter().map(|r| r.images as f64).sum::<f64>() / n,
+                "mean_offset_mm": finite_mean(|r| r.mean_offset_mm),
+                "max_offset_mm": rs.iter().map(|r| r.max_offset_mm).fold(f64::NAN, f64::max),
+                "end_error_mm": finite_mean(|r| r.end_error_mm),
+                "stops": stops,
+                "injected": injected,
+                "missed_logged": rs.iter().map(|r| r.missed_logged).sum::<u64>(),
+                "largest_move_mm": rs.iter().map(|r| r.largest_move_mm).fold(0.0, f64::max),
+                "clamped": rs.iter().map(|r| r.clamped).sum::<usize>(),
+                "cap_mm": safety.max_move_per_frame_mm,
+            }));
+        }
+    }
+    let report = json!({ "scenarios": names, "seeds": a.seeds, "rows": rows, "runs": runs });
+    crate::track::write_run_file(&a.out.join("faults.json"), serde_json::to_string_pretty(&report)?)?;
+    if a.json {
+        println!("{}", json!({ "scenarios": names, "seeds": a.seeds, "rows": rows }));
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "{} x {} seeds per fault; offsets in mm, first image excluded; moves capped at {} mm per frame\n",
+        names.join(", "),
+        a.seeds,
+        safety.max_move_per_frame_mm
+    );
+    println!(
+        "{:<25} {:<9} {:>6} {:>6} {:>6} {:>7} {:>8} {:>7}  {:<28} stops",
+        "fault", "tracker", "images", "mean", "max", "end mm", "injected", "move mm", "caps"
+    );
+    for r in &rows {
+        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        let injected: usize =
+            r["injected"].as_object().map_or(0, |o| o.values().filter_map(|v| v.as_u64()).sum::<u64>() as usize);
+        let stops: Vec<String> =
+            r["stops"].as_object().map(|o| o.iter().map(|(k, v)| format!("{k} {v}")).collect()).unwrap_or_default();
+        println!(
+            "{:<25} {:<9} {:>6.1} {:>6.2} {:>6.2} {:>7.1} {:>8} {:>7.2}  {:<28} {}",
+            r["case"].as_str().unwrap_or(""),
+            r["tracker"].as_str().unwrap_or(""),
+            f("images"),
+            f("mean_offset_mm"),
+            f("max_offset_mm"),
+            f("end_error_mm"),
+            injected,
+            f("largest_move_mm"),
+            if r["clamped"].as_u64().unwrap_or(0) > 0 {
+                format!("{} moves capped", r["clamped"])
+            } else {
+                String::new()
+            },
+            stops.join(", ")
+        );
+    }
+    println!("\nwrote {}/faults.json (every run, its faults and its stop)", a.out.display());
+    Ok(ExitCode::SUCCESS)
+}
