@@ -1,7 +1,7 @@
 MODULE BeadTrack
     !
     ! beadtrack RAPID socket client (issue #7): for ABB robots without EGM.
-    ! The robot connects to beadtrack (`beadtrack track --robot rapid://0.0.0.0:6520`)
+    ! The robot connects to beadtrack (`beadtrack track --robot rapid://192.168.125.10:6520`)
     ! and, once per camera frame, sends its camera pose and carries out the
     ! relative move beadtrack answers, in the plate's workobject:
     !

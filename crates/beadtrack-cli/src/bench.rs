@@ -114,7 +114,7 @@ pub struct BenchArgs {
 /// emulator for `cycles` cycles on loopback, while closed-loop evaluation
 /// runs load both cores and the main thread commands small moves as a
 /// tracker would. Reports packet-to-reply and command-to-reply latencies.
-fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
+pub(crate) fn time_link(protocol: &str, cycles: u64) -> Result<Value> {
     use beadtrack_core::{Move, RobotLink};
     use beadtrack_robot::emulator::{self, EgmController, EmulatorConfig, RobotProgram};
     use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

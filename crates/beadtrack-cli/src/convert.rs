@@ -68,7 +68,8 @@ pub fn run(a: ConvertArgs) -> Result<ExitCode> {
     let mut rec = beadtrack_io::open_recording(&a.input, &beadtrack_io::OpenOptions { mat_var: a.var.clone() })?;
     let n = a.frames.map_or(rec.len(), |n| n.min(rec.len()));
     let bar = crate::progress(Some(n as u64), "{bar:40} {pos}/{len} frames  {elapsed_precise}", false);
-    let mut frames = Vec::with_capacity(n);
+    // The declared count may be hostile: memory grows with the frames read.
+    let mut frames = Vec::with_capacity(n.min(1024));
     for k in 0..n {
         let f = rec.read(k).with_context(|| format!("frame {k}"))?.frame;
         frames.push(match &radiometry {

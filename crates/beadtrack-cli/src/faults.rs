@@ -2,7 +2,9 @@
 //! plates under each injected fault — dropped, duplicated, stale and late
 //! frames, moves executed with errors, a refused move — with the accuracy,
 //! how each run ended, and whether every move stayed within the per-frame
-//! caps of `[robot.safety]`, which a fault run enforces as a real link does.
+//! caps of `[robot.safety]`, which a fault run enforces as a real link does;
+//! then the EGM link against its emulator with lost, reordered, duplicated
+//! and garbage packets, and a controller that falls silent.
 
 use std::collections::BTreeMap;
 use std::process::ExitCode;
@@ -11,10 +13,12 @@ use std::sync::atomic::AtomicBool;
 use anyhow::{Context, Result, bail};
 use beadtrack_core::{Move, Pose, RobotError, RobotLink};
 use beadtrack_robot::Safety;
-use beadtrack_track::faults::{FaultKind, LoopFaults};
+use beadtrack_robot::emulator::Faults;
+use beadtrack_track::faults::{FaultEvent, FaultKind, FaultLog, LoopFaults};
 use serde::Serialize;
 use serde_json::json;
 
+use crate::robot::{EgmModeArg, JobRobot, RobotArg};
 use crate::track::{EvalArgs, JobConfig, TrackerArg, build_job, run_job, summarise};
 
 /// A robot behind the per-frame caps of a real link
@@ -22,6 +26,9 @@ use crate::track::{EvalArgs, JobConfig, TrackerArg, build_job, run_job, summaris
 pub(crate) struct Capped<R> {
     pub(crate) inner: R,
     pub(crate) safety: Safety,
+    /// Where each shortened move is logged.
+    pub(crate) log: FaultLog,
+    pub(crate) moves: u64,
 }
 
 impl<R: RobotLink> RobotLink for Capped<R> {
@@ -30,7 +37,12 @@ impl<R: RobotLink> RobotLink for Capped<R> {
     }
     fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
         let mut events = Vec::new();
-        self.inner.send_move(self.safety.limit_move(m, &mut events))
+        let sent = self.safety.limit_move(m, &mut events);
+        for e in events {
+            self.log.push(FaultEvent { at: self.moves, kind: FaultKind::Clamped, detail: e.message });
+        }
+        self.moves += 1;
+        self.inner.send_move(sent)
     }
     fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
         self.inner.bead_axis(axis_mm, heading_deg);
@@ -56,6 +68,96 @@ pub(crate) fn cases() -> Vec<(&'static str, LoopFaults)> {
     ]
 }
 
+/// The link fault cases: the EGM link (pose guidance) against its emulator
+/// on loopback, with the emulator's faults.
+pub(crate) fn link_cases() -> Vec<(&'static str, Faults)> {
+    let f = Faults::default();
+    vec![
+        ("link: none", f),
+        ("link: 20 % packets lost", Faults { drop: 0.2, ..f }),
+        ("link: reordered, duplicated 10 %", Faults { reorder: 0.1, duplicate: 0.1, ..f }),
+        ("link: garbage 10 %", Faults { garbage: 0.1, ..f }),
+        ("link: stops after 2 s", Faults { silent_after: Some(500), ..f }),
+    ]
+}
+
+/// One run through the EGM link against the emulator with `faults`.
+fn link_run(
+    cfg: &JobConfig,
+    sc: &beadtrack_sim::Scenario,
+    seed: u64,
+    case: &'static str,
+    faults: Faults,
+) -> Result<FaultRun> {
+    use beadtrack_robot::emulator::{self, EgmController, EmulatorConfig, RobotProgram};
+    let mut job = build_job(sc.clone(), cfg, seed, TrackerArg::Beadtrack)?;
+    let start = job.sim().start_pose(seed);
+    let sim = beadtrack_sim::SimRobot::new(job.sim().scenario(), start, seed);
+    let loopback: std::net::SocketAddr = "127.0.0.1:0".parse()?;
+    job.robot = JobRobot::connect(&RobotArg::Egm(loopback), EgmModeArg::Pose, &cfg.robot, sim)?;
+    let JobRobot::Link(link) = &job.robot else { bail!("not a streaming link") };
+    let emu_config = EmulatorConfig {
+        listen: loopback,
+        sensor: link.local_addr(),
+        cycle_s: cfg.robot.cycle_s,
+        cycles: None,
+        program: RobotProgram { start, ..RobotProgram::default() },
+        cell: cfg.robot.cell,
+        faults: Faults { seed: seed.wrapping_add(1), ..faults },
+        quit_when_silent_s: Some(0.5),
+    };
+    let stop = std::sync::Arc::new(AtomicBool::new(false));
+    let emu = {
+        let stop = stop.clone();
+        std::thread::spawn(move || emulator::run(&emu_config, &mut EgmController { path: false }, &stop))
+    };
+    let tap = job.robot.event_tap();
+    let mut events: BTreeMap<String, usize> = BTreeMap::new();
+    let cancel = AtomicBool::new(false);
+    let (steps, outcome) = run_job(&mut job, &cancel, |_, _, _| {
+        for e in tap.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default() {
+            *events.entry(e.kind.to_string()).or_default() += 1;
+        }
+        Ok(())
+    });
+    let stats = job.robot.finish(outcome.stop.name());
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let report = emu.join().map_err(|_| anyhow::anyhow!("emulator thread panicked"))??;
+    for e in tap.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default() {
+        *events.entry(e.kind.to_string()).or_default() += 1;
+    }
+    let summary = summarise(&sc.name, seed, TrackerArg::Beadtrack, job.sim(), &steps, &outcome);
+    let cap = cfg.robot.safety.max_speed_mm_s * cfg.robot.cycle_s;
+    let mut injected = BTreeMap::new();
+    if let Some(st) = &stats {
+        for (k, v) in
+            [("malformed", st.malformed), ("stale", st.stale), ("skipped", st.skipped), ("restarts", st.restarts)]
+        {
+            if v > 0 {
+                injected.insert(k.to_string(), v as usize);
+            }
+        }
+    }
+    Ok(FaultRun {
+        case,
+        scenario: summary.scenario,
+        tracker: TrackerArg::Beadtrack,
+        seed,
+        images: summary.images,
+        mean_offset_mm: summary.mean_offset_mm,
+        max_offset_mm: summary.max_offset_mm,
+        end_error_mm: summary.end_error_mm,
+        stop_reason: summary.stop_reason,
+        injected,
+        missed_logged: 0,
+        largest_move_mm: report.max_step_mm,
+        over_cap: usize::from(report.max_step_mm > cap + 1e-9),
+        clamped: 0,
+        link_events: Some(events),
+        cap_mm: cap,
+    })
+}
+
 /// One run under one fault.
 #[derive(Debug, Serialize)]
 struct FaultRun {
@@ -72,9 +174,17 @@ struct FaultRun {
     injected: BTreeMap<String, usize>,
     /// Missed captures the log records (`missed_before`), to match `injected.dropped`.
     missed_logged: u64,
-    /// The longest move the tracker asked for, mm, and how many exceeded the cap.
+    /// The longest move the tracker asked for (loop faults), or the largest
+    /// correction step the controller received in a cycle (link faults), mm.
     largest_move_mm: f64,
+    /// Moves asked beyond the cap, and moves the cap shortened (logged).
+    over_cap: usize,
     clamped: usize,
+    /// Link events logged by kind (link cases).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    link_events: Option<BTreeMap<String, usize>>,
+    /// The cap the moves are held to: per frame (loop faults) or per controller cycle (link faults), mm.
+    cap_mm: f64,
 }
 
 /// Runs `beadtrack eval --faults`.
@@ -141,15 +251,37 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
                 injected,
                 missed_logged: steps.iter().map(|(st, _)| u64::from(st.missed_before)).sum(),
                 largest_move_mm: asked.iter().copied().fold(0.0, f64::max),
-                clamped: asked.iter().filter(|&&l| l > safety.max_move_per_frame_mm).count(),
+                over_cap: asked.iter().filter(|&&l| l > safety.max_move_per_frame_mm).count(),
+                clamped: log.count(FaultKind::Clamped),
+                link_events: None,
+                cap_mm: safety.max_move_per_frame_mm,
             })
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();
+    // Link faults: real time, one run at a time, seed 0 of each scenario.
+    let mut runs = runs;
+    let link_cases = if a.no_link { Vec::new() } else { link_cases() };
+    let bar = crate::progress(
+        Some((link_cases.len() * scenarios.len()) as u64),
+        "{bar:40} {pos}/{len} runs through the EGM link under faults  {elapsed_precise}",
+        a.json,
+    );
+    for &(case, faults) in &link_cases {
+        for sc in &scenarios {
+            runs.push(link_run(&cfg, sc, 0, case, faults)?);
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let cases: Vec<(&str, ())> = cases.iter().map(|c| (c.0, ())).chain(link_cases.iter().map(|c| (c.0, ()))).collect();
     let mut rows = Vec::new();
     for (case, _) in &cases {
         for &tracker in &a.trackers {
             let rs: Vec<&FaultRun> = runs.iter().filter(|r| r.case == *case && r.tracker == tracker).collect();
+            if rs.is_empty() {
+                continue;
+            }
             let n = rs.len().max(1) as f64;
             let finite_mean = |f: fn(&FaultRun) -> f64| {
                 let v: Vec<f64> = rs.iter().map(|r| f(r)).filter(|v| v.is_finite()).collect();
@@ -176,7 +308,14 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
                 "missed_logged": rs.iter().map(|r| r.missed_logged).sum::<u64>(),
                 "largest_move_mm": rs.iter().map(|r| r.largest_move_mm).fold(0.0, f64::max),
                 "clamped": rs.iter().map(|r| r.clamped).sum::<usize>(),
-                "cap_mm": safety.max_move_per_frame_mm,
+                "over_cap": rs.iter().map(|r| r.over_cap).sum::<usize>(),
+                "cap_mm": rs.iter().map(|r| r.cap_mm).fold(0.0, f64::max),
+                "link_events": rs.iter().filter_map(|r| r.link_events.as_ref()).fold(BTreeMap::<String, usize>::new(), |mut m, e| {
+                    for (k, v) in e {
+                        *m.entry(k.clone()).or_default() += v;
+                    }
+                    m
+                }),
             }));
         }
     }
@@ -187,14 +326,16 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     println!(
-        "{} x {} seeds per fault; offsets in mm, first image excluded; moves capped at {} mm per frame\n",
+        "{} x {} seeds per loop fault (seed 0 per link fault); offsets in mm, first image excluded; moves capped at {} mm \
+         per frame, link corrections at {:.2} mm per controller cycle (move mm: the largest asked, or sent per cycle)\n",
         names.join(", "),
         a.seeds,
-        safety.max_move_per_frame_mm
+        safety.max_move_per_frame_mm,
+        safety.max_speed_mm_s * cfg.robot.cycle_s
     );
     println!(
-        "{:<25} {:<9} {:>6} {:>6} {:>6} {:>7} {:>8} {:>7}  {:<28} stops",
-        "fault", "tracker", "images", "mean", "max", "end mm", "injected", "move mm", "caps"
+        "{:<33} {:<9} {:>6} {:>6} {:>6} {:>7} {:>6} {:>7}  {:<17} stops",
+        "fault", "tracker", "images", "mean", "max", "end mm", "faults", "move mm", "caps"
     );
     for r in &rows {
         let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
@@ -203,7 +344,7 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
         let stops: Vec<String> =
             r["stops"].as_object().map(|o| o.iter().map(|(k, v)| format!("{k} {v}")).collect()).unwrap_or_default();
         println!(
-            "{:<25} {:<9} {:>6.1} {:>6.2} {:>6.2} {:>7.1} {:>8} {:>7.2}  {:<28} {}",
+            "{:<33} {:<9} {:>6.1} {:>6.2} {:>6.2} {:>7.1} {:>6} {:>7.2}  {:<17} {}",
             r["case"].as_str().unwrap_or(""),
             r["tracker"].as_str().unwrap_or(""),
             f("images"),

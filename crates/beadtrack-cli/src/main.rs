@@ -12,6 +12,7 @@ mod plot;
 mod report;
 mod robot;
 mod sim;
+mod soak;
 mod track;
 
 use std::process::ExitCode;
@@ -103,6 +104,8 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Time every stage on synthetic or given frames; optionally beside OpenCV.
     Bench(bench::BenchArgs),
+    /// Long runs for reliability: the closed loop for 10^5 frames, a robot link for 10^5 cycles.
+    Soak(soak::SoakArgs),
     /// List the built-in simulated plates (scenarios), or print one as TOML.
     #[command(after_help = "Examples:
   beadtrack scenarios                               name, bead shape and what each plate tests
@@ -252,6 +255,7 @@ fn main() -> ExitCode {
             Some(Command::Measure(a)) => measure::run(a),
             Some(Command::Detect(a)) => detect::run(a),
             Some(Command::Bench(a)) => bench::run(a),
+            Some(Command::Soak(a)) => soak::run(a),
             Some(Command::Convert(a)) => convert::run(a),
             Some(Command::Scenarios { show }) => sim::list(show),
             Some(Command::Render(a)) => sim::render(a),

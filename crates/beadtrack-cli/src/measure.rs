@@ -83,7 +83,8 @@ pub fn run(a: MeasureArgs) -> Result<ExitCode> {
         }
         None => {
             let (w, h) = a.size.split_once('x').with_context(|| format!("--size {}: expected WxH", a.size))?;
-            let (w, h): (usize, usize) = (w.trim().parse()?, h.trim().parse()?);
+            let side = |v: &str| v.trim().parse::<usize>().with_context(|| format!("--size {}: expected WxH", a.size));
+            let (w, h) = (side(w)?, side(h)?);
             if w == 0 || h == 0 {
                 bail!("--size {}: both sides must be at least 1", a.size);
             }

@@ -172,6 +172,9 @@ pub fn run(
     if !(p.noise.is_finite() && p.noise >= 0.0) {
         bail!("--noise must be ≥ 0, got {}", p.noise);
     }
+    if !p.heading_deg.is_finite() {
+        bail!("--heading must be a finite angle in degrees, got {}", p.heading_deg);
+    }
     let plate = beadtrack_io::read_frame(&p.image)?;
     let plate: Frame<f32> = match &plate {
         AnyFrame::U8(f) => {

@@ -116,6 +116,15 @@ impl RobotLink for JobRobot {
 impl JobRobot {
     /// Opens the link `arg` names.
     pub fn connect(arg: &RobotArg, egm_mode: EgmModeArg, config: &LinkConfig, sim: SimRobot) -> Result<JobRobot> {
+        if let RobotArg::Egm(a) | RobotArg::Rsi(a) | RobotArg::Rapid(a) = arg
+            && a.ip().is_unspecified()
+            && config.controller.is_none()
+        {
+            tracing::warn!(
+                "listening on every interface ({a}) and taking the first host that speaks as the controller; \
+                 bind the robot network's address, or set [robot] controller = \"IP\""
+            );
+        }
         match arg {
             RobotArg::Sim => Ok(JobRobot::Sim(sim)),
             RobotArg::Egm(addr) => {
@@ -137,6 +146,7 @@ impl JobRobot {
             }
             RobotArg::Rapid(addr) => {
                 let link = RapidLink::bind(*addr, config.safety, config.connect_timeout_s)
+                    .map(|l| l.only_from(config.controller))
                     .with_context(|| format!("cannot listen for the RAPID module on {addr}"))?;
                 eprintln!(
                     "beadtrack: RAPID socket link listening on {}; waiting for the robot",

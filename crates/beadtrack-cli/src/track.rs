@@ -233,7 +233,7 @@ pub(crate) struct Job {
     detector: Detector,
     tracker: Box<dyn Tracker + Send>,
     tracker_kind: TrackerArg,
-    robot: JobRobot,
+    pub(crate) robot: JobRobot,
     seed: u64,
     pub(crate) calibration: Calibration,
     /// Faults to inject (`--faults`, `eval --faults`), within `[robot.safety]`'s per-frame caps.
@@ -270,35 +270,47 @@ pub(crate) fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64,
     })
 }
 
-/// Runs one job; `record` also sees the ground truth.
+/// Runs one job; `record` also sees the ground truth. Every step is kept.
 pub(crate) fn run_job(
     job: &mut Job,
     cancel: &AtomicBool,
     mut record: impl FnMut(&Step, &AnyFrame, &GroundTruth) -> Result<(), String>,
 ) -> (Vec<(Step, GroundTruth)>, run::Outcome) {
     let mut steps = Vec::new();
+    let outcome = run_job_each(job, cancel, |step, frame, truth| {
+        record(step, frame, &truth)?;
+        steps.push((step.clone(), truth));
+        Ok(())
+    });
+    (steps, outcome)
+}
+
+/// Runs one job, handing each step and its ground truth to `each` and
+/// keeping nothing (`beadtrack soak`).
+pub(crate) fn run_job_each(
+    job: &mut Job,
+    cancel: &AtomicBool,
+    mut each: impl FnMut(&Step, &AnyFrame, GroundTruth) -> Result<(), String>,
+) -> run::Outcome {
     let Job { sim, detector, tracker, robot, seed, faults, fault_log, .. } = job;
     let tracker: &mut dyn Tracker = tracker.as_mut();
     // The simulator renders through a mutable borrow; truth needs a shared one,
     // so truths are computed from a clone of the (immutable) scenario geometry.
     let truth_sim = sim.clone();
     let mut source = SimSource { sim, seed: *seed };
-    let mut each = |step: &Step, frame: &AnyFrame| {
-        let truth = truth_sim.truth(step.pose);
-        record(step, frame, &truth)?;
-        steps.push((step.clone(), truth));
-        Ok(())
-    };
-    let outcome = match faults {
+    let mut each = |step: &Step, frame: &AnyFrame| each(step, frame, truth_sim.truth(step.pose));
+    match faults {
         None => run::run_loop(&mut source, detector, tracker, robot, cancel, &mut each),
         Some((f, safety)) => {
             let mut source = FaultySource::new(source, *f, fault_log.clone());
-            let mut robot =
-                FaultyRobot::new(crate::faults::Capped { inner: robot, safety: *safety }, *f, fault_log.clone());
+            let mut robot = FaultyRobot::new(
+                crate::faults::Capped { inner: robot, safety: *safety, log: fault_log.clone(), moves: 0 },
+                *f,
+                fault_log.clone(),
+            );
             run::run_loop(&mut source, detector, tracker, &mut robot, cancel, &mut each)
         }
-    };
-    (steps, outcome)
+    }
 }
 
 #[derive(Debug, Args)]
@@ -367,7 +379,9 @@ pub struct TrackArgs {
     overlay: Option<PathBuf>,
     /// Where corrections go: `sim` (the simulated robot); `egm://HOST:PORT` to
     /// listen there for an ABB controller's EGM packets (UDP, e.g.
-    /// egm://0.0.0.0:6510 for the port of the controller's UDPUC device);
+    /// egm://192.168.125.10:6510, the PC's address on the robot network and
+    /// the port of the controller's UDPUC device; set `[robot] controller`
+    /// to accept packets from the controller's address only);
     /// `rsi://HOST:PORT` for a KUKA controller's RSI packets (UDP, the
     /// IP_NUMBER/PORT of its RSI_EthernetConfig.xml); `rapid://HOST:PORT` for
     /// the RAPID module in robot/rapid/ (TCP). See docs/robot.md.
@@ -722,22 +736,26 @@ pub struct ReplayArgs {
 
 /// Runs `beadtrack replay`.
 pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
-    let cfg = JobConfig::load(Some(&a.dir.join("config.toml")))?;
     let log = a.dir.join("log.jsonl");
     if !log.is_file() {
         bail!("{} is not a run directory (no log.jsonl)", a.dir.display());
     }
+    let cfg = JobConfig::load(Some(&a.dir.join("config.toml")))?;
     let (lines, cut) = read_run_log(&log)?;
     if let Some(note) = &cut {
         eprintln!("{note}: replaying the {} complete frames", lines.len());
     }
     let recorded: Vec<Step> = lines.into_iter().map(|(step, _)| step).collect();
     let calibration = cfg.calibration.clone().context("config.toml has no [calibration]")?;
-    let run_info: Value = std::fs::read_to_string(a.dir.join("run.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null);
-    let kind: TrackerArg = serde_json::from_value(run_info["tracker"].clone()).unwrap_or(TrackerArg::Thesis);
+    // The tracker that recorded the run: replaying with another one would
+    // report differences, not an error.
+    let run_json = a.dir.join("run.json");
+    let run_info: Value =
+        std::fs::read_to_string(&run_json).ok().and_then(|t| serde_json::from_str(&t).ok()).with_context(|| {
+            format!("{} is missing or not JSON: cannot tell which tracker recorded the run", run_json.display())
+        })?;
+    let kind: TrackerArg = serde_json::from_value(run_info["tracker"].clone())
+        .with_context(|| format!("{}: no known `tracker`", run_json.display()))?;
     let mut detector = Detector::new(kind.detect_config(&cfg))?;
     let mut tracker = kind.build(&cfg, calibration);
     let mut robot = ReplayRobot::new(recorded.iter().map(|s| s.pose).collect());
@@ -749,7 +767,9 @@ pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
         let i = step.index as usize;
         replayed += 1;
         match recorded.get(i) {
-            Some(r) if r == step => {}
+            // Missed captures before a frame are the camera's, not the tracker's.
+            Some(r) if r.missed_before == step.missed_before && r == step => {}
+            Some(r) if *r == Step { missed_before: r.missed_before, ..step.clone() } => {}
             Some(r) => {
                 differences += 1;
                 let what = if r.detection != step.detection { "detection" } else { "decision" };
@@ -889,6 +909,9 @@ pub struct EvalArgs {
     /// errors, a refused move (one row each, `--trackers beadtrack` unless given).
     #[arg(long)]
     pub(crate) faults: bool,
+    /// With --faults: leave out the link faults (real-time runs through the EGM link and its emulator).
+    #[arg(long, requires = "faults")]
+    pub(crate) no_link: bool,
 }
 
 /// The closed-loop runs of an evaluation, `(scenario index, seed, tracker)`
@@ -981,8 +1004,8 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
         plot_offsets(&a.out.join(format!("{}.svg", sc.name)), &sc.name, &all)?;
     }
     let report = json!({ "trackers": trackers, "seeds": a.seeds, "rows": rows, "runs": runs });
-    std::fs::write(a.out.join("eval.json"), serde_json::to_string_pretty(&report)?)?;
-    std::fs::write(a.out.join("config.toml"), toml::to_string(&cfg).unwrap_or_default())?;
+    write_run_file(&a.out.join("eval.json"), serde_json::to_string_pretty(&report)?)?;
+    write_run_file(&a.out.join("config.toml"), toml::to_string(&cfg).unwrap_or_default())?;
     let mut csv = String::from(
         "scenario,tracker,runs,images,mean_offset_mm,max_offset_mm,frac_below_1mm,frac_below_2mm,frac_below_5mm,end_error_mm,thesis_mean_offset_mm,stops\n",
     );
@@ -1004,7 +1027,7 @@ pub fn eval(a: EvalArgs) -> Result<ExitCode> {
             r["stops"].as_str().unwrap_or("")
         ));
     }
-    std::fs::write(a.out.join("eval.csv"), csv)?;
+    write_run_file(&a.out.join("eval.csv"), csv)?;
     if a.json {
         println!("{}", json!({ "trackers": trackers, "seeds": a.seeds, "rows": rows }));
         if a.report {

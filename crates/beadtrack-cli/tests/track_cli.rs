@@ -491,3 +491,74 @@ fn a_full_disk_ends_the_run_with_a_clear_error() {
     let replay = beadtrack(&["replay", dir.to_str().unwrap()]);
     assert!(replay.status.success(), "{}", String::from_utf8_lossy(&replay.stdout));
 }
+
+/// `eval --faults` (issue #10), quick form: one seed of seq1a under each
+/// fault. Each run completes or stops safely, every move asked beyond the cap
+/// is shortened and logged, every dropped frame is in the log, and the link
+/// corrections stay within their per-cycle cap.
+#[test]
+fn under_every_fault_the_run_completes_or_stops_safely_within_its_caps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("faults");
+    let s = ok_json(&beadtrack(&[
+        "eval",
+        "--faults",
+        "--scenarios",
+        "seq1a",
+        "--seeds",
+        "1",
+        "--trackers",
+        "beadtrack",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let rows = s["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 14, "{s}");
+    for r in rows {
+        let case = r["case"].as_str().unwrap();
+        let stops = r["stops"].as_object().unwrap();
+        let want = if case.contains("refused") || case.contains("stops") { "robot_refused" } else { "bead_end" };
+        assert_eq!(stops.get(want).and_then(Value::as_u64), Some(1), "{case}: {r}");
+        assert!(r["clamped"] == r["over_cap"], "{case}: a move over the cap went unshortened or unlogged: {r}");
+        if case.starts_with("link") {
+            assert!(r["largest_move_mm"].as_f64().unwrap() <= r["cap_mm"].as_f64().unwrap() + 1e-9, "{case}: {r}");
+        }
+        if want == "bead_end" {
+            assert!(r["mean_offset_mm"].as_f64().unwrap() < 1.0, "{case}: {r}");
+            assert!(r["end_error_mm"].as_f64().unwrap() < 2.0, "{case}: {r}");
+        }
+        let injected: u64 = r["injected"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+        let quiet = case == "none" || case == "link: none" || case.contains("stops");
+        assert_eq!(injected == 0, quiet, "{case}: {r}");
+        let dropped = r["injected"]["dropped"].as_u64().unwrap_or(0);
+        assert_eq!(r["missed_logged"].as_u64().unwrap(), dropped, "{case}: a dropped frame is missing from the log");
+    }
+    let link = |case: &str| rows.iter().find(|r| r["case"] == case).unwrap()["link_events"].clone();
+    assert!(link("link: garbage 10 %")["malformed"].as_u64().unwrap() > 0);
+    assert!(link("link: stops after 2 s")["lost"].as_u64().unwrap() > 0);
+    assert!(out.join("faults.json").is_file());
+}
+
+/// `track --faults` logs every injected fault: in the frame lines, and all of
+/// them in faults.json; a refused move stops the run with an error.
+#[test]
+fn track_faults_logs_every_fault_and_a_refusal_stops_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    let out = beadtrack(&["track", "--faults", "drop=0.2,stale=0.1,refuse_move=20", "--out", dir.to_str().unwrap()]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("move 20 refused"));
+    let all: Vec<Value> = serde_json::from_str(&std::fs::read_to_string(dir.join("faults.json")).unwrap()).unwrap();
+    let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();
+    let lines: Vec<Value> = log.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let in_lines: usize = lines.iter().map(|l| l["faults"].as_array().map_or(0, Vec::len)).sum();
+    // The refusal comes after its frame's line; everything else is in a line.
+    assert_eq!(in_lines + 1, all.len());
+    assert_eq!(all.last().unwrap()["kind"], "refused");
+    let dropped = all.iter().filter(|e| e["kind"] == "dropped").count() as u64;
+    let missed: u64 = lines.iter().map(|l| l["step"]["missed_before"].as_u64().unwrap_or(0)).sum();
+    assert!(dropped > 0);
+    assert_eq!(missed, dropped);
+    check_consistent(&dir);
+}

@@ -358,7 +358,10 @@ impl Sfmov {
             Some(_) => num("NumDPs")?,
             None => present as usize,
         };
-        let need = data + frames as u64 * frame_bytes;
+        // A hostile count must not overflow (it would wrap to a file that fits).
+        let Some(need) = (frames as u64).checked_mul(frame_bytes).and_then(|b| b.checked_add(data)) else {
+            return Err(format_err(path, 0, format!("the header declares {frames} frames: more than any file holds")));
+        };
         if frames == 0 || len != need {
             return Err(format_err(
                 path,
@@ -473,11 +476,11 @@ impl Mat {
         if len > 8 << 30 {
             return Err(decode_err(path, format!("{len} bytes: larger than the 8 GiB beadtrack reads at once")));
         }
-        Self::check_elements(path, len)?;
-        let file = File::open(path).map_err(|e| io_err(path, e))?;
+        let bytes = Self::check_elements(path, len)?;
         // matfile 0.5 multiplies hostile dimension fields unchecked (an
-        // overflow panic in debug builds): contain it as a decode error.
-        let parsed = std::panic::catch_unwind(move || matfile::MatFile::parse(BufReader::new(file)))
+        // overflow panic in debug builds); the walk above refuses them, and
+        // anything it missed is contained as a decode error.
+        let parsed = std::panic::catch_unwind(move || matfile::MatFile::parse(&bytes[..]))
             .map_err(|_| decode_err(path, "malformed MATLAB data (dimensions overflow)"))?;
         let mat = parsed.map_err(|e| decode_err(path, format!("not a readable MATLAB v5 file: {e:?}")))?;
         let array = match &opts.mat_var {
@@ -552,45 +555,143 @@ impl Mat {
 }
 
 impl Mat {
-    /// Walks the top-level data elements (a tag of type and byte count, then
-    /// the bytes, padded to 8 unless compressed), so that a truncated file is
-    /// an error at the element it cuts, not a silently shorter file.
-    fn check_elements(path: &Path, len: u64) -> Result<(), FrameIoError> {
-        let mut file = BufReader::new(File::open(path).map_err(|e| io_err(path, e))?);
-        let head = read_at(&mut file, path, 0, 128)?;
-        let little = match &head[126..128] {
+    /// Walks every data element, into matrices and through compressed
+    /// elements (inflated with a limit), checking each size against what
+    /// holds it and each matrix's dimensions, before matfile 0.5 parses the
+    /// file: matfile multiplies hostile sizes unchecked and inflates without
+    /// a limit (a zlib bomb). Returns the file's bytes for the parse.
+    fn check_elements(path: &Path, len: u64) -> Result<Vec<u8>, FrameIoError> {
+        let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
+        if bytes.len() < 128 {
+            return Err(format_err(path, bytes.len() as u64, "shorter than the 128-byte MATLAB header"));
+        }
+        let little = match &bytes[126..128] {
             b"IM" => true,
             b"MI" => false,
             _ => return Err(format_err(path, 126, "no `IM`/`MI` endian indicator: not a MATLAB v5 file")),
         };
-        let u32_of = |b: &[u8]| {
-            let a = [b[0], b[1], b[2], b[3]];
-            if little { u32::from_le_bytes(a) } else { u32::from_be_bytes(a) }
-        };
-        let mut at = 128u64;
-        let mut elements = 0usize;
-        while at < len {
-            let tag = read_at(&mut file, path, at, 8)?;
-            let (ty, bytes) = (u32_of(&tag[..4]), u64::from(u32_of(&tag[4..])));
-            let next = if ty >> 16 != 0 {
-                at + 8 // small data element: tag and data in 8 bytes
-            } else if ty == 15 {
-                at + 8 + bytes
-            } else {
-                at + 8 + bytes.div_ceil(8) * 8
-            };
-            if next > len {
-                return Err(format_err(
-                    path,
-                    at,
-                    format!("a data element of {bytes} bytes starts here; the file ends at byte {len} (truncated)"),
+        let mut walk = MatWalk { little, inflated: 0, limit: MAT_MAX_INFLATED, elements: 0 };
+        walk.elements(&bytes[128..], 0, true).map_err(|(at, m)| format_err(path, 128 + at, m))?;
+        if walk.elements == 0 {
+            return Err(format_err(path, 128, "no data elements after the header"));
+        }
+        debug_assert_eq!(bytes.len() as u64, len);
+        Ok(bytes)
+    }
+}
+
+/// The walk of [`Mat::check_elements`].
+struct MatWalk {
+    little: bool,
+    /// Bytes inflated so far, at most `limit` ([`MAT_MAX_INFLATED`]).
+    inflated: u64,
+    limit: u64,
+    /// Top-level elements seen.
+    elements: usize,
+}
+
+/// The most a MATLAB v5 file may inflate to, in all.
+const MAT_MAX_INFLATED: u64 = 4 << 30;
+
+impl MatWalk {
+    fn u32_at(&self, b: &[u8]) -> u32 {
+        let a = [b[0], b[1], b[2], b[3]];
+        if self.little { u32::from_le_bytes(a) } else { u32::from_be_bytes(a) }
+    }
+
+    /// The elements that fill `data`; errors carry the offset in `data`.
+    /// `top`: the file's own level (compressed elements allowed, counted).
+    fn elements(&mut self, data: &[u8], depth: usize, top: bool) -> Result<(), (u64, String)> {
+        if depth > 16 {
+            return Err((0, "matrices nested more than 16 deep".into()));
+        }
+        let mut at = 0usize;
+        while at < data.len() {
+            let err = |m: String| Err((at as u64, m));
+            if data.len() - at < 8 {
+                return err(format!("{} stray bytes at the end (a data element tag is 8)", data.len() - at));
+            }
+            let ty = self.u32_at(&data[at..]);
+            if ty >> 16 != 0 {
+                // Small data element: tag and up to 4 bytes of data in 8.
+                if ty >> 16 > 4 {
+                    return err(format!("a small data element of {} bytes (at most 4)", ty >> 16));
+                }
+                at += 8;
+                continue;
+            }
+            let size = self.u32_at(&data[at + 4..]) as usize;
+            let body = at + 8;
+            let padded = if ty == 15 { size } else { size.div_ceil(8) * 8 };
+            if size > data.len() - body {
+                return err(format!(
+                    "a data element of {size} bytes starts here; what holds it ends {} bytes on (truncated)",
+                    data.len() - body
                 ));
             }
-            at = next;
-            elements += 1;
+            let inner = &data[body..body + size];
+            match ty {
+                14 => self.matrix(inner, depth).map_err(|(o, m)| (body as u64 + o, m))?,
+                15 if top => {
+                    use std::io::Read;
+                    let room = self.limit - self.inflated;
+                    let mut out = Vec::new();
+                    let mut z = libflate::zlib::Decoder::new(inner)
+                        .map_err(|e| (at as u64, format!("a compressed element that is not zlib: {e}")))?;
+                    z.by_ref()
+                        .take(room + 1)
+                        .read_to_end(&mut out)
+                        .map_err(|e| (at as u64, format!("a compressed element that does not inflate: {e}")))?;
+                    if out.len() as u64 > room {
+                        return err(format!("compressed data that inflates past {} MiB", self.limit >> 20));
+                    }
+                    self.inflated += out.len() as u64;
+                    self.elements(&out, depth + 1, false)
+                        .map_err(|(o, m)| (at as u64, format!("inflated, at byte {o}: {m}")))?;
+                }
+                15 => return err("a compressed element inside another".into()),
+                _ => {}
+            }
+            if top {
+                self.elements += 1;
+            }
+            // The last element may end without its padding.
+            at = (body + padded).min(data.len());
         }
-        if elements == 0 {
-            return Err(format_err(path, 128, "no data elements after the header"));
+        Ok(())
+    }
+
+    /// A matrix's sub-elements: flags, dimensions, name, data; cells and
+    /// structs hold matrices.
+    fn matrix(&mut self, data: &[u8], depth: usize) -> Result<(), (u64, String)> {
+        self.elements(data, depth + 1, false)?;
+        // The dimensions are the second sub-element (miINT32); their product must fit.
+        let first = if data.len() >= 8 && self.u32_at(data) >> 16 == 0 {
+            8 + (self.u32_at(&data[4..]) as usize).div_ceil(8) * 8
+        } else {
+            8
+        };
+        if data.len() >= first + 8 && self.u32_at(&data[first..]) & 0xffff == 5 {
+            let ty = self.u32_at(&data[first..]);
+            let dims = if ty >> 16 != 0 {
+                data.get(first + 4..first + 4 + (ty >> 16) as usize) // small data element
+            } else {
+                let n = self.u32_at(&data[first + 4..]) as usize;
+                data.get(first + 8..first + 8 + n)
+            }
+            .unwrap_or_default();
+            let mut product: u64 = 1;
+            for d in dims.chunks_exact(4) {
+                let d = i64::from(self.u32_at(d) as i32);
+                if d < 0 {
+                    return Err((first as u64, format!("a negative dimension {d}")));
+                }
+                // matfile multiplies them as an i32.
+                product = product
+                    .checked_mul(d as u64)
+                    .filter(|&p| p <= i32::MAX as u64)
+                    .ok_or((first as u64, "dimensions whose product passes 2^31 elements".to_string()))?;
+            }
         }
         Ok(())
     }
@@ -611,5 +712,57 @@ impl Recording for Mat {
             decode_err(&self.path, format!("no frame {index}: the variable has {}", self.frames.len()))
         })?;
         Ok(RecordedFrame { frame, timestamp_s: None })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tag(ty: u32, size: u32) -> Vec<u8> {
+        [ty.to_le_bytes(), size.to_le_bytes()].concat()
+    }
+
+    fn walk(limit: u64, data: &[u8]) -> Result<(), (u64, String)> {
+        MatWalk { little: true, inflated: 0, limit, elements: 0 }.elements(data, 0, true)
+    }
+
+    #[test]
+    fn a_zlib_bomb_is_refused_at_the_limit() {
+        use std::io::Write;
+        // A matrix element of 2 MiB of zeros, compressed to a few kB.
+        let mut plain = tag(14, 2 << 20);
+        plain.resize(8 + (2 << 20), 0);
+        let mut z = libflate::zlib::Encoder::new(Vec::new()).unwrap();
+        z.write_all(&plain).unwrap();
+        let packed = z.finish().into_result().unwrap();
+        assert!(packed.len() < 64 << 10);
+        let file = [tag(15, packed.len() as u32), packed].concat();
+        let e = walk(1 << 20, &file).unwrap_err();
+        assert!(e.1.contains("inflates past 1 MiB"), "{e:?}");
+        // Under a larger limit it inflates and is walked: zeros are empty elements.
+        assert_eq!(walk(4 << 20, &file), Ok(()));
+    }
+
+    #[test]
+    fn hostile_sizes_inside_a_matrix_are_refused() {
+        // A matrix holding flags, then dimensions claiming u32::MAX bytes.
+        let mut m = tag(6, 8);
+        m.extend([0; 8]);
+        m.extend(tag(5, u32::MAX));
+        let file = [tag(14, m.len() as u32), m].concat();
+        let e = walk(1 << 20, &file).unwrap_err();
+        assert!(e.1.contains("truncated"), "{e:?}");
+        // Dimensions whose product overflows.
+        let mut m = tag(6, 8);
+        m.extend([0; 8]);
+        m.extend(tag(5, 12));
+        for d in [1u32 << 30; 3] {
+            m.extend(d.to_le_bytes());
+        }
+        m.extend([0; 4]);
+        let file = [tag(14, m.len() as u32), m].concat();
+        let e = walk(1 << 20, &file).unwrap_err();
+        assert!(e.1.contains("2^31"), "{e:?}");
     }
 }

@@ -174,6 +174,11 @@ fn broken_recordings_are_clear_errors_naming_file_and_offset() {
     write_sfmov(&p, 9, 5, 3, 4);
     let e = err(&p);
     assert!(e.contains("lies.sfmov") && e.contains("declares 4 frames"), "{e}");
+    // An sfmov whose frame count would overflow the size check (2^63 frames).
+    let p = dir.path().join("overflow.sfmov");
+    write_sfmov(&p, 1, 1, 0, 1 << 63);
+    let e = err(&p);
+    assert!(e.contains("more than any file holds"), "{e}");
     // An sfmov without a DATA line.
     let p = dir.path().join("nodata.sfmov");
     std::fs::write(&p, "xPixls 4\r\nyPixls 4\r\n").unwrap();

@@ -299,6 +299,12 @@ pub struct LinkConfig {
     /// the thread runs at normal priority and the link says so
     /// (`LinkStats::realtime`).
     pub realtime_priority: u8,
+    /// The controller's IP address. When set, packets (and RAPID
+    /// connections) from any other address are ignored and counted
+    /// (`LinkStats::foreign`), from the first one on; when absent, the first
+    /// host to send a valid packet is taken as the controller.
+    #[schemars(with = "Option<String>")]
+    pub controller: Option<std::net::IpAddr>,
 }
 
 impl Default for LinkConfig {
@@ -315,6 +321,7 @@ impl Default for LinkConfig {
             anchor: None,
             rsi: crate::rsi::RsiConfig::default(),
             realtime_priority: 50,
+            controller: None,
         }
     }
 }
@@ -357,6 +364,24 @@ impl LinkConfig {
         }
         if s.watchdog_cycles == 0 {
             return Err("[robot] safety.watchdog_cycles = 0: must be at least 1".into());
+        }
+        // RSI names are written into the reply XML: plain XML names only.
+        let r = &self.rsi;
+        for (name, v) in [
+            ("rsi.sen_type", &r.sen_type),
+            ("rsi.pose_element", &r.pose_element),
+            ("rsi.correction_element", &r.correction_element),
+            ("rsi.ipoc_element", &r.ipoc_element),
+        ] {
+            let mut chars = v.chars();
+            let ok = v.len() <= 64
+                && chars.next().is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+                && chars.all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'));
+            if !ok {
+                return Err(format!(
+                    "[robot] {name} = {v:?}: must be an XML name (a letter or _, then letters, digits, _ - .)"
+                ));
+            }
         }
         let cell = &self.cell;
         if !(cell.workobject_origin_mm.iter().all(|v| v.is_finite() && v.abs() < 1e5)
@@ -665,7 +690,7 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
     let mut last_seq: Option<u64> = None;
     let mut seq_step: Option<u64> = None;
     let mut carried: Option<u64> = None;
-    let mut peer: Option<std::net::IpAddr> = None;
+    let mut peer: Option<std::net::IpAddr> = config.controller;
     let mut foreign_events = 0u32;
     let mut stale_run = 0u32;
     let mut last_packet = Instant::now();
@@ -688,7 +713,8 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
             Err(_) => continue,
         };
         let arrived = Instant::now();
-        // The first controller to speak is the controller: other hosts are ignored.
+        // The configured controller, or else the first to speak, is the
+        // controller: other hosts are ignored.
         match peer {
             Some(ip) if ip != from.ip() => {
                 shared.with_stats(|s, _| s.foreign += 1);

@@ -58,6 +58,10 @@ pub fn parse_pose(line: &str) -> Result<PoseLine, String> {
     if f.next().is_some() {
         return Err(format!("`{}`: more than six fields", line.trim()));
     }
+    // The same range as EGM and RSI poses: 100 m, 720 degrees.
+    if v[..3].iter().any(|x| x.abs() > 1e5) || v[3].abs() > 720.0 {
+        return Err(format!("`{}`: out of range (100 m, 720 degrees)", line.trim()));
+    }
     Ok(PoseLine { seq, pose: Pose::new(v[0], v[1], v[3]), z_mm: v[2] })
 }
 
@@ -78,6 +82,10 @@ pub struct RapidLink {
     pub malformed: u64,
     /// Frames served.
     pub frames: u64,
+    /// The only address a connection is taken from, when set.
+    controller: Option<std::net::IpAddr>,
+    /// Connections refused for coming from another address.
+    pub foreign: u64,
 }
 
 impl RapidLink {
@@ -96,7 +104,16 @@ impl RapidLink {
             events: Vec::new(),
             malformed: 0,
             frames: 0,
+            controller: None,
+            foreign: 0,
         })
+    }
+
+    /// Takes connections from `controller` only (`[robot] controller`);
+    /// others are closed at once and counted in [`RapidLink::foreign`].
+    pub fn only_from(mut self, controller: Option<std::net::IpAddr>) -> RapidLink {
+        self.controller = controller;
+        self
     }
 
     /// The listening address.
@@ -114,7 +131,19 @@ impl RapidLink {
             let deadline = Instant::now() + self.connect_timeout;
             let stream = loop {
                 match self.listener.accept() {
-                    Ok((s, _)) => break s,
+                    Ok((s, from)) => match self.controller {
+                        Some(ip) if ip != from.ip() => {
+                            self.foreign += 1;
+                            if self.foreign <= 10 {
+                                self.events.push(LinkEvent::other(
+                                    "foreign",
+                                    format!("a connection from {from}, not the controller {ip}: closed"),
+                                ));
+                            }
+                            drop(s);
+                        }
+                        _ => break s,
+                    },
                     Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                         if Instant::now() >= deadline {
                             return Err(RobotError::Link(format!(
@@ -276,6 +305,8 @@ mod tests {
             assert!(e.contains(why), "{bad}: {e}");
         }
         assert!(parse_pose(&"POSE 1 ".repeat(20)).unwrap_err().contains("at most 80"));
+        assert!(parse_pose("POSE 1 1e9 0 0 0").unwrap_err().contains("out of range"));
+        assert!(parse_pose("POSE 1 0 0 0 1000").unwrap_err().contains("out of range"));
     }
 
     #[test]

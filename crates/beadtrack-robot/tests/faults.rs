@@ -170,3 +170,50 @@ fn rsi_survives_loss_silence_and_a_restarted_ipoc() {
     assert!(events.iter().any(|e| e.kind == "lost"), "{events:?}");
     assert_eq!((report.wrong_echo, report.malformed, report.non_finite), (0, 0, 0), "{report:?}");
 }
+
+/// With `[robot] controller` set, another host is ignored and counted even
+/// when it speaks first (it would otherwise be taken as the controller).
+#[test]
+fn packets_from_another_address_are_ignored_and_counted() {
+    let cfg = LinkConfig { controller: Some("127.0.0.1".parse().unwrap()), ..LinkConfig::default() };
+    let link = StreamLink::bind(loopback(), Mode::Pose, cfg, Egm::new(EgmMode::PoseGuidance)).unwrap();
+    let to = link.local_addr();
+    let mut egm = EgmController { path: false };
+    let mut buf = [0u8; 4096];
+    let other = UdpSocket::bind("127.0.0.2:0").unwrap();
+    other.set_read_timeout(Some(Duration::from_millis(100))).unwrap();
+    for seq in 1..=3 {
+        other.send_to(&egm.robot_packet(seq, 0, &Cell::default().to_base(Pose::default()), true), to).unwrap();
+        assert!(other.recv(&mut buf).is_err(), "answered the foreign host");
+    }
+    let sock = UdpSocket::bind(loopback()).unwrap();
+    sock.set_read_timeout(Some(Duration::from_millis(500))).unwrap();
+    sock.send_to(&egm.robot_packet(4, 0, &Cell::default().to_base(Pose::default()), true), to).unwrap();
+    let n = sock.recv(&mut buf).expect("the configured controller is answered");
+    egm.parse_reply(&buf[..n]).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    let stats = link.stats();
+    assert_eq!((stats.foreign, stats.replies), (3, 1), "{stats:?}");
+}
+
+/// The RAPID link closes a connection from another address than the
+/// configured controller, counts it, and goes on waiting.
+#[test]
+fn a_rapid_connection_from_another_address_is_closed_and_counted() {
+    use std::io::Read;
+    let link = beadtrack_robot::rapid::RapidLink::bind(loopback(), Safety::default(), 0.5).unwrap();
+    let mut link = link.only_from(Some("127.0.0.2".parse().unwrap()));
+    let addr = link.local_addr().unwrap();
+    let client = std::thread::spawn(move || {
+        let mut s = std::net::TcpStream::connect(addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        let mut b = [0u8; 16];
+        // Closed by the link: end of stream (or a reset), not a command.
+        !matches!(s.read(&mut b), Ok(n) if n > 0)
+    });
+    let e = link.current_pose().unwrap_err();
+    assert!(e.to_string().contains("no RAPID connection"), "{e}");
+    assert!(client.join().unwrap(), "the foreign connection was served");
+    assert_eq!(link.foreign, 1);
+    assert!(link.take_events().iter().any(|e| e.kind == "foreign"));
+}

@@ -354,13 +354,32 @@ impl Scenario {
                 format!("must be a plain name (no `/`, `\\` or control characters, not starting with `.`), got {n:?}"),
             );
         }
+        // Upper bounds keep a hostile file from asking the simulator for
+        // memory or time without bound (issue #10).
+        let at_most = |f: &str, v: f64, max: f64| {
+            if v <= max { Ok(()) } else { err(f, format!("must be at most {max}, got {v}")) }
+        };
         let p = &self.plate;
         pos("plate.width_mm", p.width_mm)?;
         pos("plate.height_mm", p.height_mm)?;
+        at_most("plate.width_mm", p.width_mm, 10_000.0)?;
+        at_most("plate.height_mm", p.height_mm, 10_000.0)?;
         nonneg("plate.level_counts", p.level_counts)?;
         nonneg("plate.off_plate_counts", p.off_plate_counts)?;
         nonneg("plate.variation", p.variation)?;
         pos("plate.variation_scale_mm", p.variation_scale_mm)?;
+        let cells = (p.width_mm / p.variation_scale_mm).ceil() * (p.height_mm / p.variation_scale_mm).ceil();
+        if cells > 16e6 {
+            return err(
+                "plate.variation_scale_mm",
+                format!(
+                    "{} mm makes {cells:.0} surface cells (at most 16 million): use a coarser scale",
+                    p.variation_scale_mm
+                ),
+            );
+        }
+        at_most("plate.scratches.count", p.scratches.count as f64, 100_000.0)?;
+        at_most("plate.specular.count", p.specular.count as f64, 100_000.0)?;
         if p.scratches.count > 0 {
             pos("plate.scratches.width_mm", p.scratches.width_mm)?;
             let [a, b] = p.scratches.length_mm;
@@ -396,8 +415,10 @@ impl Scenario {
             }
             pos(&f("edge_wobble_period_mm"), b.edge_wobble_period_mm)?;
             nonneg(&f("spatter_per_100mm"), b.spatter_per_100mm)?;
+            at_most(&f("spatter_per_100mm"), b.spatter_per_100mm, 1000.0)?;
             nonneg(&f("spatter_gain"), b.spatter_gain)?;
             let path = b.path.build();
+            at_most(&format!("{} (its length, mm)", f("path")), path.length_mm(), 100_000.0)?;
             let n = 64;
             for k in 0..=n {
                 let q = path.point_at(path.length_mm() * k as f64 / n as f64);
@@ -566,6 +587,31 @@ y_mm = 25.0
         for good in ["seq1a", "edge-end", "my plate 3", "Naht_7.2"] {
             let toml = MINIMAL.replace(name_line, &format!("name = {good:?}"));
             assert_eq!(Scenario::from_toml(&toml, "t.toml").unwrap().name, good);
+        }
+    }
+
+    #[test]
+    fn sizes_that_would_exhaust_memory_or_time_are_refused() {
+        for (from, to, field) in [
+            ("width_mm = 100.0", "width_mm = 1e9", "plate.width_mm"),
+            ("height_mm = 50.0", "height_mm = 50.0\nvariation_scale_mm = 0.001", "plate.variation_scale_mm"),
+            ("height_mm = 50.0", "height_mm = 50.0\nscratches = { count = 1000000000 }", "plate.scratches.count"),
+            ("height_mm = 50.0", "height_mm = 50.0\nspecular = { count = 1000000000 }", "plate.specular.count"),
+            (
+                "width_mm = 4.0\n[start]",
+                "width_mm = 4.0\nspatter_per_100mm = 1e12\n[start]",
+                "beads[1].spatter_per_100mm",
+            ),
+            (
+                r#"path = { kind = "line", from = [10.0, 25.0], to = [90.0, 25.0] }"#,
+                r#"path = { kind = "arc", center = [50.0, 25.0], radius_mm = 10.0, start_deg = 0.0, end_deg = 1e9 }"#,
+                "beads[0].path (its length, mm)",
+            ),
+        ] {
+            assert!(MINIMAL.contains(from), "{from}");
+            let toml = MINIMAL.replacen(from, to, 1);
+            let e = Scenario::from_toml(&toml, "t.toml").unwrap_err();
+            assert_eq!(e.field, field, "{to}: {e}");
         }
     }
 }

@@ -113,6 +113,8 @@ pub enum FaultKind {
     MoveError,
     /// A move refused.
     Refused,
+    /// Not a fault: a move shortened to the per-frame cap (`[robot.safety]`).
+    Clamped,
 }
 
 /// The faults injected so far, shared by the wrappers and the recorder.
@@ -120,7 +122,8 @@ pub enum FaultKind {
 pub struct FaultLog(Arc<Mutex<Vec<FaultEvent>>>);
 
 impl FaultLog {
-    fn push(&self, e: FaultEvent) {
+    /// Logs `e`.
+    pub fn push(&self, e: FaultEvent) {
         self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push(e);
     }
     /// Every fault injected so far.

@@ -393,24 +393,24 @@ impl DetectConfig {
         check((0.0..=1.0).contains(&k.low_ratio), "canny.low_ratio", k.low_ratio, "0..1")?;
         let h = &self.hough;
         check(
-            h.theta_resolution_deg > 0.0 && h.theta_resolution_deg <= 90.0,
+            h.theta_resolution_deg >= 0.1 && h.theta_resolution_deg <= 90.0,
             "hough.theta_resolution_deg",
             h.theta_resolution_deg,
-            "0 < step <= 90",
+            "0.1 <= step <= 90 (finer asks for an accumulator beyond memory)",
         )?;
         check(
-            h.rho_resolution_px.is_finite() && h.rho_resolution_px > 0.0,
+            h.rho_resolution_px >= 0.25 && h.rho_resolution_px <= 1000.0,
             "hough.rho_resolution_px",
             h.rho_resolution_px,
-            "a number > 0",
+            "0.25 <= step <= 1000 px",
         )?;
         check(h.num_peaks >= 1, "hough.num_peaks", h.num_peaks, ">= 1")?;
         check((0.0..=1.0).contains(&h.threshold_fraction), "hough.threshold_fraction", h.threshold_fraction, "0..1")?;
         check(
-            h.nhood.is_empty() || (h.nhood.len() == 2 && h.nhood.iter().all(|n| n % 2 == 1)),
+            h.nhood.is_empty() || (h.nhood.len() == 2 && h.nhood.iter().all(|n| n % 2 == 1 && *n <= 1001)),
             "hough.nhood",
             format!("{:?}", h.nhood),
-            "[] or two odd numbers [rho, theta]",
+            "[] or two odd numbers [rho, theta], at most 1001",
         )?;
         check(h.fill_gap_px.is_finite() && h.fill_gap_px >= 0.0, "hough.fill_gap_px", h.fill_gap_px, ">= 0")?;
         check(h.min_length_px.is_finite() && h.min_length_px >= 0.0, "hough.min_length_px", h.min_length_px, ">= 0")?;
@@ -453,6 +453,11 @@ mod tests {
             ("[crop]\nx1 = 2.0\n", "crop.x1"),
             ("[canny.high]\nrule = \"percentile\"\nnot_edge_fraction = 1.5\n", "canny.high.not_edge_fraction"),
             ("[hough]\nnhood = [4, 5]\n", "hough.nhood"),
+            // Sizes that would ask for memory or time without bound.
+            ("[hough]\nnhood = [1000001, 5]\n", "hough.nhood"),
+            ("[hough]\ntheta_resolution_deg = 1e-9\n", "hough.theta_resolution_deg"),
+            ("[hough]\nrho_resolution_px = 1e-300\n", "hough.rho_resolution_px"),
+            ("[hough]\nrho_resolution_px = inf\n", "hough.rho_resolution_px"),
         ] {
             let err = DetectConfig::from_toml(text).unwrap_err();
             assert!(err.to_string().contains(field), "{text:?} -> {err}");
