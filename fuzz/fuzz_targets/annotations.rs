@@ -1,10 +1,7 @@
-//! The annotation CSV parser (`beadtrack measure`) on arbitrary text.
+//! `annotations`: see `fuzz/src/bodies.rs`.
 #![no_main]
 
-use libfuzzer_sys::fuzz_target;
+#[path = "../src/bodies.rs"]
+mod bodies;
 
-fuzz_target!(|data: &[u8]| {
-    if let Ok(text) = std::str::from_utf8(data) {
-        let _ = beadtrack_track::measure::parse_annotations(text, data.first().is_some_and(|b| b & 1 == 1));
-    }
-});
+libfuzzer_sys::fuzz_target!(|data: &[u8]| bodies::annotations(data));

@@ -1,12 +1,7 @@
-//! The PNG/TIFF frame reader on arbitrary bytes.
+//! `frame`: see `fuzz/src/bodies.rs`.
 #![no_main]
 
-use libfuzzer_sys::fuzz_target;
+#[path = "../src/bodies.rs"]
+mod bodies;
 
-fuzz_target!(|data: &[u8]| {
-    let path = std::env::temp_dir().join(format!("beadtrack-fuzz-frame-{}", std::process::id()));
-    if std::fs::write(&path, data).is_ok() {
-        let _ = beadtrack_io::read_frame(&path);
-        let _ = std::fs::remove_file(&path);
-    }
-});
+libfuzzer_sys::fuzz_target!(|data: &[u8]| bodies::frame(data));

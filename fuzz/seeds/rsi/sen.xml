@@ -1,0 +1,1 @@
+<Sen Type="ImFree"><EStr>beadtrack</EStr><RKorr X="0.1000" Y="-0.2000" Z="0.0000" A="0.0100" B="0.0000" C="0.0000" /><IPOC>4000</IPOC></Sen>
