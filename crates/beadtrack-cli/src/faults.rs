@@ -18,7 +18,7 @@ use beadtrack_track::faults::{FaultEvent, FaultKind, FaultLog, LoopFaults};
 use serde::Serialize;
 use serde_json::json;
 
-use crate::robot::{EgmModeArg, JobRobot, RobotArg};
+use crate::robot::JobRobot;
 use crate::track::{EvalArgs, JobConfig, TrackerArg, build_job, run_job, summarise};
 
 /// A robot behind the per-frame caps of a real link
@@ -92,13 +92,18 @@ fn link_run(
     use beadtrack_robot::emulator::{self, EgmController, EmulatorConfig, RobotProgram};
     let mut job = build_job(sc.clone(), cfg, seed, TrackerArg::Beadtrack)?;
     let start = job.sim().start_pose(seed);
-    let sim = beadtrack_sim::SimRobot::new(job.sim().scenario(), start, seed);
     let loopback: std::net::SocketAddr = "127.0.0.1:0".parse()?;
-    job.robot = JobRobot::connect(&RobotArg::Egm(loopback), EgmModeArg::Pose, &cfg.robot, sim)?;
-    let JobRobot::Link(link) = &job.robot else { bail!("not a streaming link") };
+    let link = beadtrack_robot::StreamLink::bind(
+        loopback,
+        beadtrack_robot::Mode::Pose,
+        cfg.robot.clone(),
+        beadtrack_robot::egm::Egm::new(beadtrack_robot::egm::EgmMode::PoseGuidance),
+    )?;
+    let sensor = link.local_addr();
+    job.robot = JobRobot::Link(Box::new(link));
     let emu_config = EmulatorConfig {
         listen: loopback,
-        sensor: link.local_addr(),
+        sensor,
         cycle_s: cfg.robot.cycle_s,
         cycles: None,
         program: RobotProgram { start, ..RobotProgram::default() },
@@ -139,22 +144,11 @@ fn link_run(
         }
     }
     Ok(FaultRun {
-        case,
-        scenario: summary.scenario,
-        tracker: TrackerArg::Beadtrack,
-        seed,
-        images: summary.images,
-        mean_offset_mm: summary.mean_offset_mm,
-        max_offset_mm: summary.max_offset_mm,
-        end_error_mm: summary.end_error_mm,
-        stop_reason: summary.stop_reason,
-        injected,
-        missed_logged: 0,
         largest_move_mm: report.max_step_mm,
         over_cap: usize::from(report.max_step_mm > cap + 1e-9),
-        clamped: 0,
         link_events: Some(events),
         cap_mm: cap,
+        ..FaultRun::of(case, summary, injected)
     })
 }
 
@@ -185,6 +179,30 @@ struct FaultRun {
     link_events: Option<BTreeMap<String, usize>>,
     /// The cap the moves are held to: per frame (loop faults) or per controller cycle (link faults), mm.
     cap_mm: f64,
+}
+
+impl FaultRun {
+    /// A run's summary, with no move, cap or link figures yet.
+    fn of(case: &'static str, s: crate::track::Summary, injected: BTreeMap<String, usize>) -> FaultRun {
+        FaultRun {
+            case,
+            scenario: s.scenario,
+            tracker: s.tracker,
+            seed: s.seed,
+            images: s.images,
+            mean_offset_mm: s.mean_offset_mm,
+            max_offset_mm: s.max_offset_mm,
+            end_error_mm: s.end_error_mm,
+            stop_reason: s.stop_reason,
+            injected,
+            missed_logged: 0,
+            largest_move_mm: 0.0,
+            over_cap: 0,
+            clamped: 0,
+            link_events: None,
+            cap_mm: 0.0,
+        }
+    }
 }
 
 /// Runs `beadtrack eval --faults`.
@@ -239,22 +257,12 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
                 }
             }
             Ok(FaultRun {
-                case,
-                scenario: summary.scenario,
-                tracker,
-                seed,
-                images: summary.images,
-                mean_offset_mm: summary.mean_offset_mm,
-                max_offset_mm: summary.max_offset_mm,
-                end_error_mm: summary.end_error_mm,
-                stop_reason: summary.stop_reason,
-                injected,
                 missed_logged: steps.iter().map(|(st, _)| u64::from(st.missed_before)).sum(),
                 largest_move_mm: asked.iter().copied().fold(0.0, f64::max),
                 over_cap: asked.iter().filter(|&&l| l > safety.max_move_per_frame_mm).count(),
                 clamped: log.count(FaultKind::Clamped),
-                link_events: None,
                 cap_mm: safety.max_move_per_frame_mm,
+                ..FaultRun::of(case, summary, injected)
             })
         })
         .collect::<Result<_>>()?;

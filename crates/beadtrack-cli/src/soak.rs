@@ -17,7 +17,7 @@ use crate::track::{JobConfig, TrackerArg, build_job, run_job_each};
 
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:
-  beadtrack soak loop --frames 100000       closed-loop frames, memory sampled (about 10 minutes here)
+  beadtrack soak loop --frames 100000       closed-loop frames, memory sampled (4 minutes here)
   beadtrack soak link --cycles 100000       EGM link against its emulator, 4 ms cycles (7 minutes)
   beadtrack soak link --protocol rsi --cycles 25000 --json
 
@@ -96,8 +96,9 @@ fn soak_loop(frames: u64, quiet: bool) -> Result<Value> {
     let cfg = JobConfig::load(None)?;
     let scenarios = beadtrack_sim::library::all()?;
     let cancel = AtomicBool::new(false);
-    // Every per-frame time, in memory reserved before the first sample.
-    let mut times_ms: Vec<f32> = Vec::with_capacity(frames as usize);
+    // Every per-frame time, in memory written before the first sample (pages
+    // only reserved would be counted as they fill: 4 bytes a frame).
+    let mut times_ms: Vec<f32> = vec![f32::NAN; frames as usize];
     let mut stops: BTreeMap<String, u64> = BTreeMap::new();
     let mut samples: Vec<(u64, u64)> = Vec::with_capacity(1024);
     let bar = crate::progress(Some(frames), "{bar:40} {pos}/{len} frames  {elapsed_precise}  {msg}", quiet);
@@ -114,8 +115,8 @@ fn soak_loop(frames: u64, quiet: bool) -> Result<Value> {
         let mut last = Instant::now();
         let outcome = run_job_each(&mut job, &cancel, |_, _, truth| {
             let now = Instant::now();
-            if done < frames {
-                times_ms.push((now - last).as_secs_f64() as f32 * 1e3);
+            if let Some(t) = times_ms.get_mut(done as usize) {
+                *t = (now - last).as_secs_f64() as f32 * 1e3;
             }
             last = now;
             done += 1;
@@ -137,7 +138,7 @@ fn soak_loop(frames: u64, quiet: bool) -> Result<Value> {
     }
     bar.finish_and_clear();
     let secs = started.elapsed().as_secs_f64();
-    let mut sorted = times_ms.clone();
+    let mut sorted: Vec<f32> = times_ms.iter().copied().filter(|t| !t.is_nan()).collect();
     sorted.sort_unstable_by(f32::total_cmp);
     let q = |p: f64| sorted.get(((sorted.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f32::NAN);
     // Memory after the first tenth (allocators and caches warm) against the end.

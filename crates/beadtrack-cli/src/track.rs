@@ -303,11 +303,14 @@ pub(crate) fn run_job_each(
         None => run::run_loop(&mut source, detector, tracker, robot, cancel, &mut each),
         Some((f, safety)) => {
             let mut source = FaultySource::new(source, *f, fault_log.clone());
-            let mut robot = FaultyRobot::new(
-                crate::faults::Capped { inner: robot, safety: *safety, log: fault_log.clone(), moves: 0 },
-                *f,
-                fault_log.clone(),
-            );
+            // The cap holds what the tracker sends; the faulty robot then
+            // executes it (with its error) or refuses it.
+            let mut robot = crate::faults::Capped {
+                inner: FaultyRobot::new(robot, *f, fault_log.clone()),
+                safety: *safety,
+                log: fault_log.clone(),
+                moves: 0,
+            };
             run::run_loop(&mut source, detector, tracker, &mut robot, cancel, &mut each)
         }
     }

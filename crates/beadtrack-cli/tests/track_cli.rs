@@ -508,19 +508,35 @@ fn under_every_fault_the_run_completes_or_stops_safely_within_its_caps() {
         "--seeds",
         "1",
         "--trackers",
-        "beadtrack",
+        "beadtrack,thesis",
         "--json",
         "--out",
         out.to_str().unwrap(),
     ]));
     let rows = s["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 14, "{s}");
+    // 9 loop cases for both trackers, 5 link cases for beadtrack.
+    assert_eq!(rows.len(), 23, "{s}");
     for r in rows {
         let case = r["case"].as_str().unwrap();
         let stops = r["stops"].as_object().unwrap();
+        // The thesis tracker's large moves meet the cap: a move over it is
+        // shortened and logged, never sent as asked.
+        assert!(r["clamped"] == r["over_cap"], "{case}: a move over the cap went unshortened or unlogged: {r}");
+        let dropped = r["injected"]["dropped"].as_u64().unwrap_or(0);
+        assert_eq!(r["missed_logged"].as_u64().unwrap(), dropped, "{case}: a dropped frame is missing from the log");
+        if r["tracker"] == "thesis" {
+            // It stops by one of its own rules, or safely on a refusal.
+            assert!(
+                stops
+                    .keys()
+                    .all(|k| ["small_increment", "bead_end", "max_images", "robot_refused", "no_bead"]
+                        .contains(&k.as_str())),
+                "{case}: {r}"
+            );
+            continue;
+        }
         let want = if case.contains("refused") || case.contains("stops") { "robot_refused" } else { "bead_end" };
         assert_eq!(stops.get(want).and_then(Value::as_u64), Some(1), "{case}: {r}");
-        assert!(r["clamped"] == r["over_cap"], "{case}: a move over the cap went unshortened or unlogged: {r}");
         if case.starts_with("link") {
             assert!(r["largest_move_mm"].as_f64().unwrap() <= r["cap_mm"].as_f64().unwrap() + 1e-9, "{case}: {r}");
         }
@@ -531,8 +547,6 @@ fn under_every_fault_the_run_completes_or_stops_safely_within_its_caps() {
         let injected: u64 = r["injected"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
         let quiet = case == "none" || case == "link: none" || case.contains("stops");
         assert_eq!(injected == 0, quiet, "{case}: {r}");
-        let dropped = r["injected"]["dropped"].as_u64().unwrap_or(0);
-        assert_eq!(r["missed_logged"].as_u64().unwrap(), dropped, "{case}: a dropped frame is missing from the log");
     }
     let link = |case: &str| rows.iter().find(|r| r["case"] == case).unwrap()["link_events"].clone();
     assert!(link("link: garbage 10 %")["malformed"].as_u64().unwrap() > 0);
