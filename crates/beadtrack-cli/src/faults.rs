@@ -38,8 +38,10 @@ impl<R: RobotLink> RobotLink for Capped<R> {
     fn send_move(&mut self, m: Move) -> Result<(), RobotError> {
         let mut events = Vec::new();
         let sent = self.safety.limit_move(m, &mut events);
-        for e in events {
-            self.log.push(FaultEvent { at: self.moves, kind: FaultKind::Clamped, detail: e.message });
+        // One event a move, however many of its limits it met.
+        if !events.is_empty() {
+            let detail = events.iter().map(|e| e.message.as_str()).collect::<Vec<_>>().join("; ");
+            self.log.push(FaultEvent { at: self.moves, kind: FaultKind::Clamped, detail });
         }
         self.moves += 1;
         self.inner.send_move(sent)
@@ -96,7 +98,8 @@ fn link_run(
     let link = beadtrack_robot::StreamLink::bind(
         loopback,
         beadtrack_robot::Mode::Pose,
-        cfg.robot.clone(),
+        // The emulator speaks from 127.0.0.1: a configured controller address is not it.
+        beadtrack_robot::LinkConfig { controller: None, ..cfg.robot.clone() },
         beadtrack_robot::egm::Egm::new(beadtrack_robot::egm::EgmMode::PoseGuidance),
     )?;
     let sensor = link.local_addr();
@@ -171,7 +174,7 @@ struct FaultRun {
     /// The longest move the tracker asked for (loop faults), or the largest
     /// correction step the controller received in a cycle (link faults), mm.
     largest_move_mm: f64,
-    /// Moves asked beyond the cap, and moves the cap shortened (logged).
+    /// Moves asked beyond the caps (length or turn), and moves the caps cut (logged).
     over_cap: usize,
     clamped: usize,
     /// Link events logged by kind (link cases).
@@ -242,11 +245,11 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
             let (steps, outcome) = run_job(&mut job, &cancel, |_, _, _| Ok(()));
             bar.inc(1);
             let summary = summarise(&scenarios[s].name, seed, tracker, job.sim(), &steps, &outcome);
-            let asked: Vec<f64> = steps
-                .iter()
-                .filter(|(st, _)| st.decision.action.sends())
-                .map(|(st, _)| st.decision.command.dx_mm.hypot(st.decision.command.dy_mm))
-                .collect();
+            let asked: Vec<beadtrack_core::Move> =
+                steps.iter().filter(|(st, _)| st.decision.action.sends()).map(|(st, _)| st.decision.command).collect();
+            let over = |m: &beadtrack_core::Move| {
+                m.dx_mm.hypot(m.dy_mm) > safety.max_move_per_frame_mm || m.dtheta_deg.abs() > safety.max_turn_deg_s
+            };
             let mut injected = BTreeMap::new();
             for kind in
                 [FaultKind::Dropped, FaultKind::Duplicated, FaultKind::Stale, FaultKind::MoveError, FaultKind::Refused]
@@ -258,8 +261,8 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
             }
             Ok(FaultRun {
                 missed_logged: steps.iter().map(|(st, _)| u64::from(st.missed_before)).sum(),
-                largest_move_mm: asked.iter().copied().fold(0.0, f64::max),
-                over_cap: asked.iter().filter(|&&l| l > safety.max_move_per_frame_mm).count(),
+                largest_move_mm: asked.iter().map(|m| m.dx_mm.hypot(m.dy_mm)).fold(0.0, f64::max),
+                over_cap: asked.iter().filter(|m| over(m)).count(),
                 clamped: log.count(FaultKind::Clamped),
                 cap_mm: safety.max_move_per_frame_mm,
                 ..FaultRun::of(case, summary, injected)
@@ -269,7 +272,8 @@ pub fn eval(a: &EvalArgs) -> Result<ExitCode> {
     bar.finish_and_clear();
     // Link faults: real time, one run at a time, seed 0 of each scenario.
     let mut runs = runs;
-    let link_cases = if a.no_link { Vec::new() } else { link_cases() };
+    // The link runs use the beadtrack tracker.
+    let link_cases = if a.no_link || !a.trackers.contains(&TrackerArg::Beadtrack) { Vec::new() } else { link_cases() };
     let bar = crate::progress(
         Some((link_cases.len() * scenarios.len()) as u64),
         "{bar:40} {pos}/{len} runs through the EGM link under faults  {elapsed_precise}",

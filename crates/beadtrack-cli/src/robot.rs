@@ -200,7 +200,13 @@ impl JobRobot {
             }
             JobRobot::Rapid(l) => {
                 l.stop(reason);
-                Some(LinkStats { packets: l.frames, replies: l.frames, malformed: l.malformed, ..Default::default() })
+                Some(LinkStats {
+                    packets: l.frames,
+                    replies: l.frames,
+                    malformed: l.malformed,
+                    foreign: l.foreign,
+                    ..Default::default()
+                })
             }
             JobRobot::Sim(_) => None,
         }

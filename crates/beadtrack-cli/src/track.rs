@@ -645,13 +645,22 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         Ok(())
     });
     bar.finish_and_clear();
+    // A file that cannot be written here (a full disk) is told after why the
+    // run stopped, not instead of it.
+    let mut unwritten: Option<anyhow::Error> = None;
+    let mut keep_error = |r: Result<()>| {
+        if let Err(e) = r {
+            tracing::error!("{e:#}");
+            unwritten.get_or_insert(e);
+        }
+    };
     if let Some(stats) = job.robot.finish(outcome.stop.name()) {
         let mut events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
         events.extend(job.robot.take_step_events());
-        write_run_file(
+        keep_error(write_run_file(
             &dir.join("link.json"),
             serde_json::to_string_pretty(&json!({ "stats": stats, "events": events }))?,
-        )?;
+        ));
         tracing::info!(
             "link: {} packets, {} replies, {} malformed, {} stale, {} skipped; reply latency p50 {} us, p99 {} us, max {} us",
             stats.packets,
@@ -674,7 +683,7 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     summary.run_dir = Some(dir.display().to_string());
     if job.faults.is_some() {
         // Every injected fault, with those after the last logged frame (a refused move).
-        write_run_file(&dir.join("faults.json"), serde_json::to_string_pretty(&fault_log.events())?)?;
+        keep_error(write_run_file(&dir.join("faults.json"), serde_json::to_string_pretty(&fault_log.events())?));
     }
     write_summary(&dir, &summary, &outcome.stop)?;
     if outcome.frames == 0 {
@@ -709,6 +718,9 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             outcome.stop,
             dir.display()
         );
+    }
+    if let Some(e) = unwritten {
+        return Err(e);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -909,7 +921,7 @@ pub struct EvalArgs {
     pub(crate) report: bool,
     /// Instead of the accuracy table, the accuracy under injected faults:
     /// dropped, duplicated, stale and late frames, moves executed with
-    /// errors, a refused move (one row each, `--trackers beadtrack` unless given).
+    /// errors, a refused move, and the EGM link's packet faults (one row each).
     #[arg(long)]
     pub(crate) faults: bool,
     /// With --faults: leave out the link faults (real-time runs through the EGM link and its emulator).

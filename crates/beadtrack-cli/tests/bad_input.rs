@@ -36,6 +36,7 @@ fn fixtures(dir: &Path) {
     w("robot-watchdog.toml", "[robot.safety]\nwatchdog_cycles = 0\n");
     w("robot-rsi.toml", "[robot.rsi]\npose_element = \"R Ist\"\n");
     w("negative-count.toml", "[median]\nsize = -3\n");
+    w("robot-priority.toml", "[robot]\nrealtime_priority = 120\n");
     w("hough.toml", "mode = \"straight\"\n[hough]\ntheta_resolution_deg = 1e-9\n");
     // Run directories.
     std::fs::create_dir_all(dir.join("not-a-run")).unwrap();
@@ -116,6 +117,12 @@ const ROWS: &[(&str, &str, &str, i32)] = &[
         "[robot.rsi] name that is not an XML name",
         "track --config {d}/robot-rsi.toml --out {d}/c6",
         "must be an XML name",
+        1,
+    ),
+    (
+        "[robot] realtime_priority above 99",
+        "track --config {d}/robot-priority.toml --out {d}/c7",
+        "realtime_priority = 120: 1 to 99",
         1,
     ),
     // Command-line values.
@@ -267,4 +274,93 @@ fn an_existing_out_folder_is_never_overwritten() {
     assert_eq!(std::fs::read_to_string(out.join("keep.txt")).unwrap(), "mine");
     assert!(!out.join("log.jsonl").exists());
     assert!(tmp.path().join("run-2/log.jsonl").is_file());
+}
+
+/// Copies a run directory.
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        let q = to.join(p.file_name().unwrap());
+        if p.is_dir() { copy_dir(&p, &q) } else { std::fs::copy(&p, &q).map(|_| ()).unwrap() }
+    }
+}
+
+fn beadtrack(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_beadtrack")).args(args).current_dir(repo()).output().unwrap()
+}
+
+/// A recorded run edited after the fact: `replay` says what is wrong, with
+/// exit status 1, and never panics.
+#[test]
+fn an_edited_run_directory_is_a_clear_replay_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    let o = beadtrack(&["track", "--json", "--out", run.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let variant = |name: &str, edit: &dyn Fn(&Path)| {
+        let d = tmp.path().join(name);
+        copy_dir(&run, &d);
+        edit(&d);
+        let o = beadtrack(&["replay", d.to_str().unwrap()]);
+        let said = format!("{}{}", String::from_utf8_lossy(&o.stderr), String::from_utf8_lossy(&o.stdout));
+        assert!(!said.contains("panicked"), "{name}: {said}");
+        (o.status.code(), said)
+    };
+    let (code, said) = variant("bad-config", &|d| std::fs::write(d.join("config.toml"), "[tracker\n").unwrap());
+    assert!(code == Some(1) && said.contains("config.toml"), "{said}");
+    let (code, said) = variant("no-calibration", &|d| {
+        let mut t: toml::Table = toml::from_str(&std::fs::read_to_string(d.join("config.toml")).unwrap()).unwrap();
+        t.remove("calibration");
+        std::fs::write(d.join("config.toml"), toml::to_string(&t).unwrap()).unwrap();
+    });
+    assert!(code == Some(1) && said.contains("config.toml has no [calibration]"), "{said}");
+    let (code, said) = variant("no-run-json", &|d| std::fs::remove_file(d.join("run.json")).unwrap());
+    assert!(code == Some(1) && said.contains("cannot tell which tracker recorded the run"), "{said}");
+    let (code, said) = variant("frame-missing", &|d| std::fs::remove_file(d.join("frames/frame_00005.png")).unwrap());
+    assert!(code == Some(1) && said.contains("frame_00005.png") && said.contains("the replay took 5 frames"), "{said}");
+    let (code, said) = variant("frame-resized", &|d| {
+        let small = beadtrack_core::Frame::from_vec(64, 48, vec![9000u16; 64 * 48]).unwrap();
+        beadtrack_io::write_png_u16(&d.join("frames/frame_00003.png"), &small).unwrap();
+    });
+    assert!(code == Some(1) && said.contains("frame 3: the detection differs"), "{said}");
+}
+
+/// stdout closed early (`beadtrack detect ... | head -1`): exit 0, no error.
+#[test]
+fn a_reader_that_stops_early_is_not_an_error() {
+    use std::io::BufRead;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_beadtrack"))
+        .args(["detect", "data/samples", "data/samples", "data/samples"])
+        .current_dir(repo())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut first).unwrap();
+    assert!(first.contains("\"found\""));
+    // The reader is gone: the next write meets a broken pipe.
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success() && !stderr.contains("panicked") && !stderr.contains("error"), "{stderr}");
+}
+
+/// A full disk while `eval` writes its results: an error naming the file
+/// it could not write, and no eval.json.
+#[test]
+fn a_full_disk_in_eval_names_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("eval");
+    let script = format!(
+        "trap '' XFSZ; ulimit -f 1; exec '{}' eval --scenarios seq1a --seeds 1 --trackers beadtrack --out '{}'",
+        env!("CARGO_BIN_EXE_beadtrack"),
+        out.display()
+    );
+    let o = Command::new("bash").args(["-c", &script]).current_dir(repo()).output().unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    // The first file written (a plot) is the one named.
+    let named = stderr.contains(&format!("{}/", out.display()));
+    assert!(!o.status.success() && named && stderr.contains("File too large"), "{stderr}");
+    assert!(!out.join("eval.json").exists());
 }

@@ -481,6 +481,8 @@ fn a_full_disk_ends_the_run_with_a_clear_error() {
     assert!(!out.status.success(), "a full disk went unnoticed: {stderr}");
     assert!(stderr.contains("File too large"), "{stderr}");
     assert!(stderr.contains("the run stopped early"), "{stderr}");
+    // The log line failed, not an image: the cut-back path ran.
+    assert!(stderr.contains("cannot append frame"), "{stderr}");
     let n = check_consistent(&dir);
     assert!(n > 10, "only {n} frames logged");
     let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap();

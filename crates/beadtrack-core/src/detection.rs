@@ -47,7 +47,8 @@ pub enum NoBeadReason {
     },
     /// The straight-line mode found no Hough line segment.
     NoLines,
-    /// The fitted rectangle is degenerate (all edge points on one line).
+    /// The fitted rectangle has no length: the edge points are one point.
+    /// (Points on one line give a rectangle of zero width, which is found.)
     DegenerateShape,
     /// Only the crop, stretch and median filter ran: the tracker reads the
     /// bead from the median image itself (the beadtrack tracker while it
@@ -66,7 +67,7 @@ impl std::fmt::Display for NoBeadReason {
                 write!(f, "too few edges ({edge_pixels} edge pixels < {min_edge_pixels})")
             }
             NoBeadReason::NoLines => write!(f, "no Hough line"),
-            NoBeadReason::DegenerateShape => write!(f, "degenerate shape (edge points on one line)"),
+            NoBeadReason::DegenerateShape => write!(f, "degenerate shape (the edge points are one point)"),
             NoBeadReason::NotComputed => write!(f, "not computed (the tracker reads the median image)"),
         }
     }

@@ -476,11 +476,13 @@ impl Mat {
         if len > 8 << 30 {
             return Err(decode_err(path, format!("{len} bytes: larger than the 8 GiB beadtrack reads at once")));
         }
-        let bytes = Self::check_elements(path, len)?;
+        Self::check_elements(path)?;
         // matfile 0.5 multiplies hostile dimension fields unchecked (an
         // overflow panic in debug builds); the walk above refuses them, and
-        // anything it missed is contained as a decode error.
-        let parsed = std::panic::catch_unwind(move || matfile::MatFile::parse(&bytes[..]))
+        // anything it missed is contained as a decode error. The file is read
+        // again so that the walk's copy is gone by then.
+        let file = File::open(path).map_err(|e| io_err(path, e))?;
+        let parsed = std::panic::catch_unwind(move || matfile::MatFile::parse(BufReader::new(file)))
             .map_err(|_| decode_err(path, "malformed MATLAB data (dimensions overflow)"))?;
         let mat = parsed.map_err(|e| decode_err(path, format!("not a readable MATLAB v5 file: {e:?}")))?;
         let array = match &opts.mat_var {
@@ -559,8 +561,8 @@ impl Mat {
     /// elements (inflated with a limit), checking each size against what
     /// holds it and each matrix's dimensions, before matfile 0.5 parses the
     /// file: matfile multiplies hostile sizes unchecked and inflates without
-    /// a limit (a zlib bomb). Returns the file's bytes for the parse.
-    fn check_elements(path: &Path, len: u64) -> Result<Vec<u8>, FrameIoError> {
+    /// a limit (a zlib bomb).
+    fn check_elements(path: &Path) -> Result<(), FrameIoError> {
         let bytes = std::fs::read(path).map_err(|e| io_err(path, e))?;
         if bytes.len() < 128 {
             return Err(format_err(path, bytes.len() as u64, "shorter than the 128-byte MATLAB header"));
@@ -575,8 +577,7 @@ impl Mat {
         if walk.elements == 0 {
             return Err(format_err(path, 128, "no data elements after the header"));
         }
-        debug_assert_eq!(bytes.len() as u64, len);
-        Ok(bytes)
+        Ok(())
     }
 }
 
@@ -625,7 +626,7 @@ impl MatWalk {
             let padded = if ty == 15 { size } else { size.div_ceil(8) * 8 };
             if size > data.len() - body {
                 return err(format!(
-                    "a data element of {size} bytes starts here; what holds it ends {} bytes on (truncated)",
+                    "a data element of {size} bytes starts here; what holds it ends {} bytes on (truncated, or a hostile size)",
                     data.len() - body
                 ));
             }

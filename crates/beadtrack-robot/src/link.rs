@@ -362,6 +362,12 @@ impl LinkConfig {
                 return Err(format!("[robot] {name} = {v}: out of range"));
             }
         }
+        if self.realtime_priority > 99 {
+            return Err(format!(
+                "[robot] realtime_priority = {}: 1 to 99 (SCHED_FIFO), or 0 for normal priority",
+                self.realtime_priority
+            ));
+        }
         if s.watchdog_cycles == 0 {
             return Err("[robot] safety.watchdog_cycles = 0: must be at least 1".into());
         }
@@ -716,7 +722,8 @@ fn serve(socket: UdpSocket, mut protocol: impl Protocol, shared: &Shared, mode: 
         // The configured controller, or else the first to speak, is the
         // controller: other hosts are ignored.
         match peer {
-            Some(ip) if ip != from.ip() => {
+            // Canonical: an IPv4 sender on a dual-stack socket reads as ::ffff:a.b.c.d.
+            Some(ip) if ip.to_canonical() != from.ip().to_canonical() => {
                 shared.with_stats(|s, _| s.foreign += 1);
                 if foreign_events < 10 {
                     foreign_events += 1;

@@ -132,7 +132,7 @@ impl RapidLink {
             let stream = loop {
                 match self.listener.accept() {
                     Ok((s, from)) => match self.controller {
-                        Some(ip) if ip != from.ip() => {
+                        Some(ip) if ip.to_canonical() != from.ip().to_canonical() => {
                             self.foreign += 1;
                             if self.foreign <= 10 {
                                 self.events.push(LinkEvent::other(

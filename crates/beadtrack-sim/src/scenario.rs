@@ -382,6 +382,7 @@ impl Scenario {
         at_most("plate.specular.count", p.specular.count as f64, 100_000.0)?;
         if p.scratches.count > 0 {
             pos("plate.scratches.width_mm", p.scratches.width_mm)?;
+            at_most("plate.scratches.width_mm", p.scratches.width_mm, 100.0)?;
             let [a, b] = p.scratches.length_mm;
             if !(a.is_finite() && b.is_finite() && 0.0 < a && a <= b) {
                 return err(
@@ -397,6 +398,7 @@ impl Scenario {
         if self.beads.is_empty() {
             return err("beads", "a scenario needs at least one [[beads]]".into());
         }
+        at_most("beads (their number)", self.beads.len() as f64, 64.0)?;
         for (i, b) in self.beads.iter().enumerate() {
             let f = |k: &str| format!("beads[{i}].{k}");
             b.path.validate().map_err(|m| (f("path"), m))?;
@@ -419,6 +421,13 @@ impl Scenario {
             nonneg(&f("spatter_gain"), b.spatter_gain)?;
             let path = b.path.build();
             at_most(&format!("{} (its length, mm)", f("path")), path.length_mm(), 100_000.0)?;
+            let spots = b.spatter_per_100mm * path.length_mm() / 100.0;
+            if spots > 100_000.0 {
+                return err(
+                    &f("spatter_per_100mm"),
+                    format!("makes {spots:.0} spatter spots on this bead (at most 100 000)"),
+                );
+            }
             let n = 64;
             for k in 0..=n {
                 let q = path.point_at(path.length_mm() * k as f64 / n as f64);
@@ -456,6 +465,7 @@ impl Scenario {
         }
         pos("camera.mm_per_px", c.mm_per_px)?;
         nonneg("camera.blur_px", c.blur_px)?;
+        at_most("camera.blur_px", c.blur_px, 50.0)?;
         nonneg("camera.noise_counts", c.noise_counts)?;
         nonneg("camera.fixed_pattern_counts", c.fixed_pattern_counts)?;
         let s = &self.start;
@@ -597,6 +607,7 @@ y_mm = 25.0
             ("height_mm = 50.0", "height_mm = 50.0\nvariation_scale_mm = 0.001", "plate.variation_scale_mm"),
             ("height_mm = 50.0", "height_mm = 50.0\nscratches = { count = 1000000000 }", "plate.scratches.count"),
             ("height_mm = 50.0", "height_mm = 50.0\nspecular = { count = 1000000000 }", "plate.specular.count"),
+            ("y_mm = 25.0", "y_mm = 25.0\n[camera]\nblur_px = 1e9", "camera.blur_px"),
             (
                 "width_mm = 4.0\n[start]",
                 "width_mm = 4.0\nspatter_per_100mm = 1e12\n[start]",

@@ -705,21 +705,28 @@ impl BeadTracker {
             let delta = [here[0] - last[0], here[1] - last[1]];
             // The oldest j moves have landed if the pose moved by about their
             // sum (a robot's execution error is far below the tolerance).
-            // The best j is the one whose sum the pose is nearest; it
-            // counts if within half its length (execution errors of 10 %
-            // and more are common, `eval --faults`), which still tells a
-            // robot that has not moved (j = 0 is nearer) from one that has.
+            // The best j is the one whose sum the pose is nearest. It counts
+            // if the miss is within 30 % of that sum along it (a robot seen
+            // mid-move, 70 % there, has not landed) and 50 % across it
+            // (execution errors of 10 % and more are common, `eval
+            // --faults`); j = 0 is nearer for a robot that has not moved.
             let mut sum = [0.0, 0.0];
-            let mut best = (0usize, delta[0].hypot(delta[1]), 0.0);
+            let mut best = (0usize, delta[0].hypot(delta[1]), [0.0, 0.0]);
             for (j, (m, _)) in self.pending.iter().enumerate() {
                 sum = [sum[0] + m[0], sum[1] + m[1]];
                 let miss = (delta[0] - sum[0]).hypot(delta[1] - sum[1]);
                 if miss < best.1 {
-                    best = (j + 1, miss, sum[0].hypot(sum[1]));
+                    best = (j + 1, miss, sum);
                 }
             }
-            let tol = (0.5 * best.2.min(delta[0].hypot(delta[1]))).max(0.5);
-            if best.0 > 0 && best.1 <= tol {
+            let s = best.2[0].hypot(best.2[1]);
+            let landed = s > 0.0 && {
+                let (ux, uy) = (best.2[0] / s, best.2[1] / s);
+                let (mx, my) = (delta[0] - best.2[0], delta[1] - best.2[1]);
+                let (along, across) = (mx * ux + my * uy, (mx * uy - my * ux).abs());
+                along.abs() <= (0.3 * s).max(0.5) && across <= (0.5 * s).max(0.5)
+            };
+            if best.0 > 0 && landed {
                 self.pending.drain(..best.0);
             }
         }
@@ -1250,5 +1257,33 @@ mod tests {
         let bad = BeadConfig { width_tolerance: 0.5, ..BeadConfig::default() };
         assert!(bad.validate().unwrap_err().contains("width_tolerance"));
         assert!(BeadConfig::default().validate().is_ok());
+    }
+
+    /// The lag compensation's rule for a landed move (`settle`).
+    fn pending_after(moves: &[[f64; 2]], moved: [f64; 2]) -> usize {
+        let mut t = BeadTracker::new(BeadConfig::default(), Calibration::with_scale(MM));
+        t.last_pose = Some([0.0, 0.0]);
+        t.pending.extend(moves.iter().map(|&m| (m, 0)));
+        t.settle(moved);
+        t.pending.len()
+    }
+
+    #[test]
+    fn a_move_counts_as_landed_with_an_execution_error_but_not_mid_way() {
+        let m = [8.0, 0.0];
+        // Not moved yet (a lagging robot): still pending.
+        assert_eq!(pending_after(&[m], [0.0, 0.0]), 1);
+        // Landed, 10 % off along and across: landed.
+        assert_eq!(pending_after(&[m], [8.8, 0.0]), 0);
+        assert_eq!(pending_after(&[m], [7.2, 0.8]), 0);
+        // 40 % off across (a robot executing badly): still landed.
+        assert_eq!(pending_after(&[m], [8.0, 3.2]), 0);
+        // Seen mid-move, 60 % or 65 % there: not yet.
+        assert_eq!(pending_after(&[m], [4.8, 0.0]), 1);
+        assert_eq!(pending_after(&[m], [5.2, 0.0]), 1);
+        // Two pending moves, the first landed: one left.
+        assert_eq!(pending_after(&[m, [0.0, 8.0]], [8.3, 0.2]), 1);
+        // Both landed.
+        assert_eq!(pending_after(&[m, [0.0, 8.0]], [8.3, 7.7]), 0);
     }
 }
