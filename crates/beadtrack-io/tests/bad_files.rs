@@ -8,6 +8,8 @@ use std::path::Path;
 use beadtrack_core::AnyFrame;
 use beadtrack_io::{OpenOptions, open_recording, read_frame};
 
+mod common;
+
 fn err_frame(p: &Path) -> String {
     read_frame(p).unwrap_err().to_string()
 }
@@ -85,19 +87,10 @@ fn a_multi_page_tiff_with_a_broken_later_page_names_the_page() {
     assert!(e.contains("stack.tif") && e.contains("page"), "{e}");
 }
 
-/// A PTW file of `n` 2×2 frames with the header fields the reader checks.
+/// A PTW file of two 2×2 frames, then `edit`ed.
 fn ptw(path: &Path, edit: impl FnOnce(&mut Vec<u8>)) {
-    let (main, fh, w, h, n) = (3476usize, 1016usize, 2usize, 2usize, 2usize);
-    let stride = fh + 2 * w * h;
-    let mut b = vec![0u8; main + n * stride];
-    b[..3].copy_from_slice(b"CED");
-    b[5..9].copy_from_slice(b"5.60");
-    b[11..15].copy_from_slice(&(main as u32).to_le_bytes());
-    b[15..19].copy_from_slice(&(fh as u32).to_le_bytes());
-    b[19..23].copy_from_slice(&((stride / 2) as u32).to_le_bytes());
-    b[27..31].copy_from_slice(&(n as u32).to_le_bytes());
-    b[377..379].copy_from_slice(&(w as u16).to_le_bytes());
-    b[379..381].copy_from_slice(&(h as u16).to_le_bytes());
+    common::write_ptw_timed(path, 2, 2, 2, 0, 0);
+    let mut b = std::fs::read(path).unwrap();
     edit(&mut b);
     std::fs::write(path, b).unwrap();
 }

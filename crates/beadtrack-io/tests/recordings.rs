@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 use beadtrack_core::AnyFrame;
 use beadtrack_io::{OpenOptions, open_recording, read_frame};
 
+mod common;
+
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../data").join(name)
 }
@@ -63,41 +65,7 @@ fn a_real_sfmov_file_reads_in_degrees_celsius() {
 
 /// A PTW file from the published layout: `w`×`h`, `n` frames, pixel (x, y) of frame k = x + 10 y + 100 k.
 fn write_ptw(path: &Path, w: usize, h: usize, n: usize, truncate: usize) {
-    write_ptw_timed(path, w, h, n, truncate, 0);
-}
-
-/// As [`write_ptw`], frame k stamped `start_ms + 20 k` ms after midnight (0: no time).
-fn write_ptw_timed(path: &Path, w: usize, h: usize, n: usize, truncate: usize, start_ms: u64) {
-    let (main, fh) = (3476usize, 1016usize);
-    let stride = fh + 2 * w * h;
-    let mut b = vec![0u8; main + n * stride];
-    b[..3].copy_from_slice(b"CED");
-    b[5..9].copy_from_slice(b"5.60");
-    b[11..15].copy_from_slice(&(main as u32).to_le_bytes());
-    b[15..19].copy_from_slice(&(fh as u32).to_le_bytes());
-    b[19..23].copy_from_slice(&((stride / 2) as u32).to_le_bytes());
-    b[27..31].copy_from_slice(&(n as u32).to_le_bytes());
-    b[377..379].copy_from_slice(&(w as u16).to_le_bytes());
-    b[379..381].copy_from_slice(&(h as u16).to_le_bytes());
-    for k in 0..n {
-        if start_ms > 0 {
-            let ms = (start_ms + 20 * k as u64) % 86_400_000;
-            let head = &mut b[main + k * stride..];
-            head[80] = (ms / 60_000 % 60) as u8;
-            head[81] = (ms / 3_600_000) as u8;
-            head[82] = (ms % 1000 / 10) as u8;
-            head[83] = (ms / 1000 % 60) as u8;
-            head[160] = (ms % 10) as u8;
-        }
-        for y in 0..h {
-            for x in 0..w {
-                let at = main + k * stride + fh + 2 * (y * w + x);
-                b[at..at + 2].copy_from_slice(&((x + 10 * y + 100 * k) as u16).to_le_bytes());
-            }
-        }
-    }
-    b.truncate(b.len() - truncate);
-    std::fs::write(path, b).unwrap();
+    common::write_ptw_timed(path, w, h, n, truncate, 0);
 }
 
 /// An sfmov file: `w`×`h`, `n` float frames, pixel (x, y) of frame k = x + 0.5 y + k; `declared` in the header.
@@ -127,7 +95,7 @@ fn ptw_and_sfmov_files_of_other_sizes_read_back() {
     assert_eq!((f.width(), f.height(), f.get(12, 6).unwrap()), (13, 7, 12 + 60 + 300));
     assert_eq!(r.read(3).unwrap().timestamp_s, None, "no time in the headers");
     // Stamped from 23:59:59.950, so that the times cross midnight.
-    write_ptw_timed(&p, 13, 7, 6, 0, 86_399_950);
+    common::write_ptw_timed(&p, 13, 7, 6, 0, 86_399_950);
     let mut r = open(&p);
     for k in 0..6 {
         let t = r.read(k).unwrap().timestamp_s.unwrap();
