@@ -429,7 +429,7 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
     let mut missing = Vec::new();
     for i in pick_frames(&steps, strip) {
         let l = &steps[i];
-        let path = frames_dir.join(format!("frame_{:05}.png", l.step.index));
+        let path = crate::track::run_frame_path(&frames_dir, l.step.index);
         let frame = match beadtrack_io::read_frame(&path) {
             Ok(f) => f,
             Err(e) => {

@@ -142,12 +142,26 @@ struct DirSource {
 
 impl FrameSource for DirSource {
     fn capture(&mut self, _pose: Pose, index: u64) -> Result<AnyFrame, CaptureError> {
-        beadtrack_io::read_frame(&self.dir.join(frame_name(index))).map_err(|e| e.to_string().into())
+        beadtrack_io::read_frame(&run_frame_path(&self.dir, index)).map_err(|e| e.to_string().into())
     }
 }
 
 pub(crate) fn frame_name(index: u64) -> String {
     format!("frame_{index:05}.png")
+}
+
+/// Where [`RunRecorder`] writes frame `index` before its log line.
+fn pending_frame_path(frames: &Path, index: u64) -> PathBuf {
+    frames.join(format!(".{}.tmp", frame_name(index)))
+}
+
+/// The image of logged frame `index` in a run's `frames` folder: its own
+/// name, or the temporary one of a run killed between the frame's log line
+/// and the rename ([`RunRecorder`]).
+pub(crate) fn run_frame_path(frames: &Path, index: u64) -> PathBuf {
+    let path = frames.join(frame_name(index));
+    let pending = pending_frame_path(frames, index);
+    if !path.exists() && pending.exists() { pending } else { path }
 }
 
 /// Offsets and outcome of one run, as in thesis chapter 5.
@@ -460,18 +474,15 @@ pub(crate) fn write_run_file(path: &Path, text: impl AsRef<[u8]>) -> Result<()> 
     Ok(beadtrack_io::write_bytes_atomic(path, text.as_ref())?)
 }
 
-/// Writes one recorded frame atomically: every logged frame's image is whole.
-pub(crate) fn write_run_frame(path: &Path, f: &beadtrack_core::Frame<u16>) -> Result<(), beadtrack_io::FrameIoError> {
-    beadtrack_io::write_atomic(path, |tmp| beadtrack_io::write_png_u16(tmp, f))
-}
-
 /// Records a run's frames and log.jsonl (issue #10). A frame is recorded
-/// when its line is in the log: its image is written first (atomically), then
-/// the line appended in one write, unbuffered, so that a process killed at any
-/// moment loses nothing it logged. If the line cannot be written (a full
-/// disk), the log is cut back to its last whole line and the image removed:
-/// the directory stays consistent. A kill between the two leaves at most one
-/// image past the log's last frame, the frame in flight, which readers ignore.
+/// when its line is in the log: its image is written first under a temporary
+/// name (`.frame_NNNNN.png.tmp`), then the line appended in one unbuffered
+/// write, then the image renamed to `frame_NNNNN.png`. A process killed at any
+/// moment therefore leaves every named image with its log line, and every
+/// logged frame with its image: named, or, when the kill came between the
+/// line and the rename, still under the temporary name, which the readers
+/// take ([`run_frame_path`]). If the line cannot be written (a full disk),
+/// the log is cut back to its last whole line and the image removed.
 pub(crate) struct RunRecorder {
     log: std::fs::File,
     log_path: PathBuf,
@@ -499,19 +510,25 @@ impl RunRecorder {
         line: &Value,
     ) -> Result<(), String> {
         let path = self.frames.join(frame_name(index));
-        if let Some(f) = image {
-            write_run_frame(&path, f).map_err(|e| e.to_string())?;
+        let pending = pending_frame_path(&self.frames, index);
+        if let Some(f) = image
+            && let Err(e) = beadtrack_io::write_png_u16(&pending, f)
+        {
+            let _ = std::fs::remove_file(&pending);
+            return Err(e.to_string());
         }
         let mut text = line.to_string();
         text.push('\n');
         if let Err(e) = self.log.write_all(text.as_bytes()) {
             let _ = self.log.set_len(self.log_len);
-            if image.is_some() {
-                let _ = std::fs::remove_file(&path);
-            }
+            let _ = std::fs::remove_file(&pending);
             return Err(format!("cannot append frame {index} to {}: {e}", self.log_path.display()));
         }
         self.log_len += text.len() as u64;
+        if image.is_some() {
+            std::fs::rename(&pending, &path)
+                .map_err(|e| format!("frame {index} is logged, but its image stays {}: {e}", pending.display()))?;
+        }
         Ok(())
     }
 }

@@ -378,22 +378,25 @@ fn max_images_is_the_number_of_images_for_both_trackers() {
     }
 }
 
-/// Checks a run directory as a killed or failed run leaves it: every logged
-/// frame has a whole image, every image has its log line except at most the
-/// frame in flight (the one after the last logged), and no temporary file
-/// but the one of that frame. Returns the number of frames logged.
+/// Checks a run directory as a killed or failed run leaves it: every
+/// logged frame has a whole image (its own, or the temporary one of a kill
+/// between its log line and the rename), every named image has its log line,
+/// and a temporary image is only that of the last logged frame or of the
+/// frame in flight. Returns the number of frames logged.
 fn check_consistent(dir: &std::path::Path) -> usize {
     let log = std::fs::read_to_string(dir.join("log.jsonl")).unwrap_or_default();
     let whole: Vec<&str> = log.split_inclusive('\n').filter(|l| l.ends_with('\n')).collect();
     let logged: Vec<u64> =
         whole.iter().map(|l| serde_json::from_str::<Value>(l).unwrap()["step"]["index"].as_u64().unwrap()).collect();
     assert_eq!(logged, (0..logged.len() as u64).collect::<Vec<_>>(), "{}: log out of order", dir.display());
-    let in_flight = logged.len() as u64;
+    let n = logged.len() as u64;
+    let frames = dir.join("frames");
     for &k in &logged {
-        let image = dir.join(format!("frames/frame_{k:05}.png"));
+        let named = frames.join(format!("frame_{k:05}.png"));
+        let pending = frames.join(format!(".frame_{k:05}.png.tmp"));
+        let image = if named.exists() { named } else { pending };
         beadtrack_io::read_frame(&image).unwrap_or_else(|e| panic!("logged frame {k} without a whole image: {e}"));
     }
-    let frames = dir.join("frames");
     for f in std::fs::read_dir(&frames).into_iter().flatten() {
         let name = f.unwrap().file_name().into_string().unwrap();
         let k: u64 = name
@@ -404,16 +407,18 @@ fn check_consistent(dir: &std::path::Path) -> usize {
             .unwrap()
             .parse()
             .unwrap_or_else(|_| panic!("a stray file {name}"));
-        assert!(k <= in_flight, "{name}: an image two frames past the log (logged {in_flight})");
         if name.starts_with('.') {
-            assert_eq!(k, in_flight, "a leftover temporary {name}");
+            assert!(k + 1 == n || k == n, "a leftover temporary {name} (logged {n})");
+        } else {
+            assert!(k < n, "{name}: an image without its log line (logged {n})");
         }
     }
     logged.len()
 }
 
 /// `kill -9` at random moments of a real `beadtrack track` run (issue #10):
-/// nothing the log holds is lost, and the run directory replays. 12 trials
+/// nothing the log holds is lost, no image is without its log line, and the
+/// run directory replays. 12 trials
 /// here; `BEADTRACK_KILL_TRIALS=50 cargo test -p beadtrack-cli --test
 /// track_cli killed` for the README's figure.
 #[test]

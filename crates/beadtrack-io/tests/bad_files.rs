@@ -193,3 +193,38 @@ fn matlab_files_without_the_endian_indicator_or_over_8_gib_are_refused() {
     let e = err_recording(&p);
     assert!(e.contains("huge.mat") && e.contains("larger than the 8 GiB"), "{e}");
 }
+
+/// A TIFF whose page chain loops back on itself would be a stack of endless
+/// pages: the decoder finds the cycle, so it is an error, not a hang.
+#[test]
+fn a_tiff_whose_pages_loop_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("loop.tif");
+    // Header, then one IFD at byte 8 whose next-IFD offset is 8 again.
+    let entries: [(u16, u16, u32, u32); 8] = [
+        (256, 3, 1, 1),   // ImageWidth
+        (257, 3, 1, 1),   // ImageLength
+        (258, 3, 1, 8),   // BitsPerSample
+        (259, 3, 1, 1),   // Compression: none
+        (262, 3, 1, 1),   // Photometric: black is zero
+        (273, 4, 1, 200), // StripOffsets
+        (278, 3, 1, 1),   // RowsPerStrip
+        (279, 4, 1, 1),   // StripByteCounts
+    ];
+    let mut b = b"II*\0".to_vec();
+    b.extend(8u32.to_le_bytes());
+    b.extend((entries.len() as u16).to_le_bytes());
+    for (tag, ty, count, value) in entries {
+        b.extend(tag.to_le_bytes());
+        b.extend(ty.to_le_bytes());
+        b.extend(count.to_le_bytes());
+        b.extend(value.to_le_bytes());
+    }
+    b.extend(8u32.to_le_bytes());
+    b.resize(201, 7);
+    std::fs::write(&p, b).unwrap();
+    let t = std::time::Instant::now();
+    let e = err_recording(&p);
+    assert!(e.contains("loop.tif") && e.contains("cycle in the list of IFDs"), "{e}");
+    assert!(t.elapsed().as_secs() < 60, "took {:?}", t.elapsed());
+}

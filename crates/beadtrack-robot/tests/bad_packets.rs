@@ -314,3 +314,55 @@ fn a_nan_move_is_never_sent_over_rapid() {
     assert_eq!(kinds, ["rejected"], "{events:?}");
     assert!(events[0].message.contains("is not finite: refused, holding"), "{events:?}");
 }
+
+// ---- Replies to the emulator ----
+
+/// A sensor that answers the emulated RSI controller badly: a reply echoing
+/// an IPOC it was never sent, or XML that is not a `<Sen>`, by turns. The
+/// emulator counts each and applies none.
+#[test]
+fn wrong_echoes_and_broken_replies_to_the_emulator_are_counted() {
+    use beadtrack_robot::emulator::{self, EmulatorConfig, RobotProgram};
+    use beadtrack_robot::rsi::RsiController;
+    let sensor = std::net::UdpSocket::bind(loopback()).unwrap();
+    sensor.set_read_timeout(Some(Duration::from_millis(500))).unwrap();
+    let addr = sensor.local_addr().unwrap();
+    let answering = std::thread::spawn(move || {
+        let mut buf = [0u8; 4096];
+        let mut k = 0u32;
+        while let Ok((n, from)) = sensor.recv_from(&mut buf) {
+            let text = String::from_utf8_lossy(&buf[..n]);
+            let Some(ipoc) = text.split("<IPOC>").nth(1).and_then(|t| t.split('<').next()?.parse::<u64>().ok()) else {
+                continue;
+            };
+            k += 1;
+            let reply = if k.is_multiple_of(2) {
+                format!(
+                    "<Sen Type=\"ImFree\"><EStr>x</EStr><RKorr X=\"0\" Y=\"0\" Z=\"0\" A=\"0\" B=\"0\" C=\"0\" /><IPOC>{}</IPOC></Sen>",
+                    ipoc + 4000
+                )
+            } else {
+                "<Sen Type=\"ImFree\"><RKorr X=\"1\"/>".to_string()
+            };
+            sensor.send_to(reply.as_bytes(), from).unwrap();
+        }
+    });
+    let config = EmulatorConfig {
+        listen: loopback(),
+        sensor: addr,
+        cycle_s: 0.004,
+        cycles: Some(60),
+        program: RobotProgram::default(),
+        cell: beadtrack_robot::Cell::default(),
+        faults: Default::default(),
+        quit_when_silent_s: None,
+    };
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let report = emulator::run(&config, &mut RsiController::new(RsiConfig::default(), 4), &stop).unwrap();
+    answering.join().unwrap();
+    assert_eq!(report.cycles, 60);
+    assert!(report.wrong_echo >= 20 && report.malformed >= 20, "{report:?}");
+    // Nothing it refused moved the robot.
+    let (end, start) = (report.final_pose, RobotProgram::default().start);
+    assert!((end.x_mm - start.x_mm).abs() < 1e-9 && (end.y_mm - start.y_mm).abs() < 1e-9, "{report:?}");
+}
