@@ -44,7 +44,8 @@ pub fn id_gap(last: u64, id: u64) -> u64 {
 }
 
 struct Slot {
-    newest: Option<CameraFrame>,
+    /// The newest frame and when it arrived.
+    newest: Option<(CameraFrame, Instant)>,
     stats: CaptureStats,
     /// Set when the camera is gone; the tracker gets it once the slot is empty.
     ended: Option<CameraError>,
@@ -96,7 +97,7 @@ impl Capture {
                             }
                             last_id = Some(f.frame_id);
                             slot.stats.received += 1;
-                            if slot.newest.replace(f).is_some() {
+                            if slot.newest.replace((f, Instant::now())).is_some() {
                                 slot.stats.stale += 1;
                             }
                         }
@@ -126,12 +127,23 @@ impl Capture {
     /// The newest frame, waiting at most `timeout` for one: a frame is
     /// handed out once. After the camera is gone, its error.
     pub fn next(&self, timeout: Duration) -> Result<CameraFrame, CameraError> {
+        self.next_after(None, timeout)
+    }
+
+    /// The newest frame that arrived at or after `since` (older ones are
+    /// dropped and counted stale), waiting at most `timeout`. A tracker asks
+    /// for a frame that arrived after the robot reported its pose, so that a
+    /// frame taken before the last move is never read at the new pose.
+    pub fn next_after(&self, since: Option<Instant>, timeout: Duration) -> Result<CameraFrame, CameraError> {
         let deadline = Instant::now() + timeout;
         let mut slot = self.shared.slot.lock().unwrap_or_else(PoisonError::into_inner);
         loop {
-            if let Some(f) = slot.newest.take() {
-                slot.stats.delivered += 1;
-                return Ok(f);
+            if let Some((f, at)) = slot.newest.take() {
+                if since.is_none_or(|s| at >= s) {
+                    slot.stats.delivered += 1;
+                    return Ok(f);
+                }
+                slot.stats.stale += 1;
             }
             if let Some(e) = &slot.ended {
                 return Err(e.clone());

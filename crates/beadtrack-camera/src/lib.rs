@@ -8,9 +8,13 @@
 //! features. The thesis had no live acquisition: its frames came from a
 //! LabVIEW front end into `.mat` files (section 3.1).
 
+#[cfg(feature = "aravis")]
+pub mod aravis;
 pub mod capture;
 pub mod pixels;
 pub mod synthetic;
+#[cfg(feature = "v4l")]
+pub mod v4l;
 
 use std::time::Duration;
 

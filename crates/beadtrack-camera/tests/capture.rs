@@ -80,3 +80,18 @@ fn a_camera_that_sends_nothing_is_a_timeout_not_a_hang() {
     assert!(matches!(e, CameraError::Timeout(_)), "{e:?}");
     assert!(t.elapsed() < Duration::from_secs(2));
 }
+
+#[test]
+fn a_frame_that_arrived_before_the_pose_is_never_handed_out() {
+    let capture = Capture::start(Box::new(SyntheticCamera::new(100.0, numbered)));
+    let first = capture.next(Duration::from_secs(2)).unwrap();
+    // The tracker is busy for 50 ms; a frame waits in the slot meanwhile.
+    std::thread::sleep(Duration::from_millis(50));
+    let since = std::time::Instant::now();
+    let stale_before = capture.stats().stale;
+    let f = capture.next_after(Some(since), Duration::from_secs(2)).unwrap();
+    // The waiting frame (taken before `since`) was dropped as stale, and the
+    // frame handed out is a later one: at 100 frames/s, at least 5 on.
+    assert!(capture.stats().stale > stale_before, "{:?}", capture.stats());
+    assert!(number(&f.frame) >= number(&first.frame) + 5, "{} after {}", number(&f.frame), number(&first.frame));
+}

@@ -49,6 +49,9 @@ impl<R: RobotLink> RobotLink for Capped<R> {
     fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
         self.inner.bead_axis(axis_mm, heading_deg);
     }
+    fn hold(&mut self, why: &str) {
+        self.inner.hold(why);
+    }
 }
 
 /// The fault cases of the table, each with its name.

@@ -111,6 +111,11 @@ impl RobotLink for JobRobot {
             l.bead_axis(axis_mm, heading_deg);
         }
     }
+    fn hold(&mut self, why: &str) {
+        if let JobRobot::Link(l) = self {
+            RobotLink::hold(l, why);
+        }
+    }
 }
 
 impl JobRobot {

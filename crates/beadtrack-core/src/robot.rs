@@ -97,6 +97,10 @@ pub trait RobotLink {
     /// heading there (degrees). Links that correct a programmed path use it;
     /// the default ignores it.
     fn bead_axis(&mut self, _axis_mm: [f64; 2], _heading_deg: f64) {}
+    /// No frame came (a camera timeout): the robot is to hold where it is,
+    /// with no new correction, until the next move. Streaming links send a
+    /// hold and log it; the default does nothing (no move is sent anyway).
+    fn hold(&mut self, _why: &str) {}
 }
 
 /// A borrowed robot is a robot (for wrappers such as the fault injector).
@@ -109,5 +113,8 @@ impl<T: RobotLink + ?Sized> RobotLink for &mut T {
     }
     fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
         (**self).bead_axis(axis_mm, heading_deg);
+    }
+    fn hold(&mut self, why: &str) {
+        (**self).hold(why);
     }
 }

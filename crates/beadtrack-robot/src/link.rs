@@ -554,6 +554,12 @@ impl Drop for StreamLink {
 }
 
 impl RobotLink for StreamLink {
+    fn hold(&mut self, why: &str) {
+        let mut e = vec![LinkEvent::other("hold", format!("{why}: holding, no new correction"))];
+        self.shared.push_events(&mut e);
+        StreamLink::hold(self);
+    }
+
     fn current_pose(&mut self) -> Result<Pose, RobotError> {
         let first = self.last_pose.is_none();
         let timeout =

@@ -255,6 +255,9 @@ impl<R: RobotLink> RobotLink for FaultyRobot<R> {
     fn bead_axis(&mut self, axis_mm: [f64; 2], heading_deg: f64) {
         self.inner.bead_axis(axis_mm, heading_deg);
     }
+    fn hold(&mut self, why: &str) {
+        self.inner.hold(why);
+    }
 }
 
 #[cfg(test)]

@@ -238,6 +238,10 @@ pub fn run_loop<S: FrameSource, R: RobotLink + ?Sized>(
         let frame = match source.capture(pose, index) {
             Ok(f) => f,
             Err(CaptureError::Missed(message)) => {
+                if missed == 0 {
+                    // No new correction until a frame comes; the next move lets go.
+                    robot.hold(&message);
+                }
                 missed += 1;
                 if missed >= MAX_MISSED_IN_A_ROW {
                     let message = format!("{missed} captures in a row gave no frame; the last: {message}");
@@ -335,8 +339,14 @@ mod tests {
     struct Robot {
         refuse: bool,
         pose: Pose,
+        /// Holds asked for, and the moves sent when each came.
+        holds: Vec<usize>,
+        moves: usize,
     }
     impl RobotLink for Robot {
+        fn hold(&mut self, _why: &str) {
+            self.holds.push(self.moves);
+        }
         fn current_pose(&mut self) -> Result<Pose, RobotError> {
             Ok(self.pose)
         }
@@ -345,6 +355,7 @@ mod tests {
                 return Err(RobotError::Link("refused for the test".into()));
             }
             self.pose = self.pose.moved(m);
+            self.moves += 1;
             Ok(())
         }
     }
@@ -359,7 +370,7 @@ mod tests {
     #[test]
     fn frames_without_a_bead_end_the_run_after_max_misses() {
         let (mut d, mut t) = parts();
-        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let mut r = Robot { refuse: false, pose: Pose::default(), holds: Vec::new(), moves: 0 };
         let mut seen = 0;
         let out = run_loop(&mut Flat, &mut d, &mut t, &mut r, &AtomicBool::new(false), |_, _| {
             seen += 1;
@@ -371,7 +382,7 @@ mod tests {
     #[test]
     fn a_refused_move_ends_the_run_with_the_reason() {
         let (mut d, mut t) = parts();
-        let mut r = Robot { refuse: true, pose: Pose::default() };
+        let mut r = Robot { refuse: true, pose: Pose::default(), holds: Vec::new(), moves: 0 };
         let out = run_loop(&mut Band, &mut d, &mut t, &mut r, &AtomicBool::new(false), |_, _| Ok(()));
         assert!(matches!(out.stop, StopReason::RobotRefused { ref message } if message.contains("refused")), "{out:?}");
         assert_eq!(out.frames, 1, "the refused step is recorded");
@@ -380,7 +391,7 @@ mod tests {
     #[test]
     fn cancelling_stops_before_the_next_frame() {
         let (mut d, mut t) = parts();
-        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let mut r = Robot { refuse: false, pose: Pose::default(), holds: Vec::new(), moves: 0 };
         let cancel = AtomicBool::new(false);
         let out = run_loop(&mut Band, &mut d, &mut t, &mut r, &cancel, |s, _| {
             if s.index == 1 {
@@ -409,7 +420,7 @@ mod tests {
     #[test]
     fn a_missed_capture_holds_and_is_counted_on_the_next_frame() {
         let (mut d, mut t) = parts();
-        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let mut r = Robot { refuse: false, pose: Pose::default(), holds: Vec::new(), moves: 0 };
         let mut src = Gappy { captures: 0, missing: |c| c == 1 || c == 2 };
         let mut steps = Vec::new();
         let out = run_loop(&mut src, &mut d, &mut t, &mut r, &AtomicBool::new(false), |s, _| {
@@ -421,12 +432,14 @@ mod tests {
         // Captures 1 and 2 gave nothing: frame 1 follows them, numbered 1.
         assert_eq!((steps[1].0, steps[1].1), (1, 2));
         assert!(steps[2..].iter().all(|s| s.1 == 0));
+        // One hold for the two misses, asked after the first move.
+        assert_eq!(r.holds, vec![1]);
     }
 
     #[test]
     fn a_camera_that_gives_nothing_stops_the_run_after_max_missed() {
         let (mut d, mut t) = parts();
-        let mut r = Robot { refuse: false, pose: Pose::default() };
+        let mut r = Robot { refuse: false, pose: Pose::default(), holds: Vec::new(), moves: 0 };
         let mut src = Gappy { captures: 0, missing: |c| c >= 1 };
         let out = run_loop(&mut src, &mut d, &mut t, &mut r, &AtomicBool::new(false), |_, _| Ok(()));
         assert!(
