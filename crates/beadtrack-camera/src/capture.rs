@@ -5,6 +5,7 @@
 //! as gaps in its frame ids (GigE Vision's 16-bit ids wrap from 65535 to 1).
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -28,6 +29,9 @@ pub struct CaptureStats {
     pub incomplete: u64,
     /// Grabs that timed out.
     pub timeouts: u64,
+    /// Frames the recorder ([`Capture::start_recording`]) could not take:
+    /// its queue was full because the disk did not keep up.
+    pub record_dropped: u64,
 }
 
 /// Frames the camera lost between two frame ids: GigE Vision ids run
@@ -75,7 +79,21 @@ const GRAB_TIMEOUT: Duration = Duration::from_millis(200);
 
 impl Capture {
     /// Starts grabbing from `camera`.
-    pub fn start(mut camera: Box<dyn Camera>) -> Capture {
+    pub fn start(camera: Box<dyn Camera>) -> Capture {
+        Capture::spawn(camera, None)
+    }
+
+    /// Starts grabbing from `camera`, and hands every whole frame to the
+    /// receiver too, for recording all the camera sends (`--record all`).
+    /// The queue holds `queue` frames: when the recorder falls that far
+    /// behind, frames are left out of the record and counted
+    /// (`record_dropped`), and the tracker is never held up.
+    pub fn start_recording(camera: Box<dyn Camera>, queue: usize) -> (Capture, Receiver<CameraFrame>) {
+        let (tx, rx) = std::sync::mpsc::sync_channel(queue.max(1));
+        (Capture::spawn(camera, Some(tx)), rx)
+    }
+
+    fn spawn(mut camera: Box<dyn Camera>, record: Option<SyncSender<CameraFrame>>) -> Capture {
         let name = camera.describe();
         let shared = Arc::new(Shared {
             slot: Mutex::new(Slot { newest: None, stats: CaptureStats::default(), ended: None }),
@@ -97,6 +115,11 @@ impl Capture {
                             }
                             last_id = Some(f.frame_id);
                             slot.stats.received += 1;
+                            if let Some(tx) = &record
+                                && let Err(TrySendError::Full(_)) = tx.try_send(f.clone())
+                            {
+                                slot.stats.record_dropped += 1;
+                            }
                             if slot.newest.replace((f, Instant::now())).is_some() {
                                 slot.stats.stale += 1;
                             }
@@ -157,6 +180,11 @@ impl Capture {
             }
             slot = self.shared.ready.wait_timeout(slot, left).unwrap_or_else(PoisonError::into_inner).0;
         }
+    }
+
+    /// Why the camera stopped, once it has (the frames before it may still wait).
+    pub fn ended(&self) -> Option<CameraError> {
+        self.shared.slot.lock().unwrap_or_else(PoisonError::into_inner).ended.clone()
     }
 
     /// The counters so far.

@@ -95,3 +95,23 @@ fn a_frame_that_arrived_before_the_pose_is_never_handed_out() {
     assert!(capture.stats().stale > stale_before, "{:?}", capture.stats());
     assert!(number(&f.frame) >= number(&first.frame) + 5, "{} after {}", number(&f.frame), number(&first.frame));
 }
+
+#[test]
+fn the_recorder_gets_every_frame_until_its_queue_is_full_and_the_rest_are_counted() {
+    let (capture, frames) = Capture::start_recording(Box::new(SyntheticCamera::new(1000.0, numbered)), 16);
+    // A recorder that keeps up for 20 frames...
+    let mut recorded = Vec::new();
+    while recorded.len() < 20 {
+        recorded.push(frames.recv_timeout(Duration::from_secs(2)).unwrap());
+    }
+    assert!(recorded.windows(2).all(|w| number(&w[1].frame) == number(&w[0].frame) + 1), "no gap while it keeps up");
+    // ... then stalls for 100 ms (a slow disk): 16 queued, the rest dropped from the record.
+    std::thread::sleep(Duration::from_millis(100));
+    let s = capture.stats();
+    assert!(s.record_dropped >= 40, "{s:?}");
+    let queued: Vec<_> = frames.try_iter().collect();
+    assert!(queued.len() >= 16, "{}", queued.len());
+    // The tracker's newest frame is unaffected by the stalled recorder.
+    let f = capture.next(Duration::from_secs(2)).unwrap();
+    assert!(number(&f.frame) > number(&queued[15].frame));
+}

@@ -19,7 +19,7 @@ const IN_NETNS: &str = "BEADTRACK_TEST_IN_NETNS";
 /// namespace with the fake camera on 127.0.0.1 (`extra` are its flags).
 fn in_namespace_with_fake_camera(test: &str, extra: &str) {
     for tool in ["unshare", "ip", "arv-fake-gv-camera-0.8"] {
-        let found = Command::new("sh").arg("-c").arg(format!("command -v {tool}")).status().unwrap().success();
+        let found = Command::new("sh").arg("-c").arg(format!("command -v {tool}")).output().unwrap().status.success();
         assert!(found, "`{tool}` is not installed: apt-get install aravis-tools iproute2 util-linux");
     }
     let me = std::env::current_exe().unwrap();

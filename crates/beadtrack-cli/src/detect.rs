@@ -37,6 +37,8 @@ pub enum Format {
   beadtrack detect --stages out/stages --overlay out/overlay data/samples/weld_320x256_0_u16.png
   beadtrack detect --format text data/ir/rec.sfmov          a FLIR recording, a line per frame
   beadtrack detect --var frames sequence.mat                a MATLAB H x W x N stack
+  beadtrack detect --camera aravis:192.168.10.20 --frames 200 --overlay live/   live, from a GigE camera
+  beadtrack detect --camera synthetic --frames 20 --format text
 
 Coordinates in the output are pixels of the cropped region (the --stages
 images); add roi.x, roi.y for frame coordinates. Frames of a recording carry
@@ -47,8 +49,15 @@ pub struct DetectArgs {
     /// Frame files (PNG, TIFF; 8/16-bit or float), folders of them, or
     /// recordings: Cedip/FLIR `.ptw`, FLIR `.sfmov`, MATLAB v5 `.mat`
     /// (H×W or H×W×N), multi-page TIFF.
-    #[arg(required = true, value_name = "PATH")]
+    /// A run or capture directory stands for its `frames` folder.
+    #[arg(required_unless_present = "camera", value_name = "PATH")]
     paths: Vec<PathBuf>,
+    /// Live detection: the camera to read (see `beadtrack cameras`), with its settings.
+    #[command(flatten)]
+    camera: crate::camera::CameraArgs,
+    /// Live detection: frames to take from the camera.
+    #[arg(long, value_name = "N", default_value_t = 100, requires = "camera")]
+    frames: u64,
     /// The `.mat` variable holding the frames (default: the largest 2-D or 3-D numeric array).
     #[arg(long, value_name = "NAME")]
     var: Option<String>,
@@ -198,6 +207,63 @@ fn write_stages(dir: &Path, stem: &str, det: &Detector) -> Result<Vec<(&'static 
     Ok(written)
 }
 
+/// Where a frame came from, for its output line.
+struct Emitted<'a> {
+    file: &'a Path,
+    index: Option<usize>,
+    stem: &'a str,
+    timestamp_s: Option<f64>,
+    /// A live camera's frame id and timestamp.
+    camera: Option<Value>,
+}
+
+/// Writes one frame's line, and its stage and overlay images when asked.
+fn emit(
+    args: &DetectArgs,
+    format: Format,
+    detector: &Detector,
+    out: &mut dyn Write,
+    at: &Emitted<'_>,
+    frame: &AnyFrame,
+    det: &BeadDetection,
+) -> Result<()> {
+    let (file, stem) = (at.file, at.stem);
+    let mut rec = record(file, frame, det);
+    if let Some(k) = at.index {
+        rec["frame"] = json!(k);
+        if let Some(t) = at.timestamp_s {
+            rec["timestamp_s"] = json!(t);
+        }
+    }
+    if let Some(c) = &at.camera {
+        rec["camera"] = c.clone();
+    }
+    if let Some(dir) = &args.stages {
+        let written = write_stages(dir, stem, detector)?;
+        let map: serde_json::Map<String, Value> =
+            written.into_iter().map(|(k, p)| (k.to_string(), json!(p.display().to_string()))).collect();
+        rec["stages"] = Value::Object(map);
+    }
+    if let Some(dir) = &args.overlay {
+        let centre = overlay::crop_centre(frame.width(), frame.height(), det);
+        let caption = overlay_caption(stem, det, centre, args.mm_per_px);
+        let ann = overlay::Annotations { mm_per_px: args.mm_per_px, caption: &caption, ..Default::default() };
+        let img = overlay::of_detector(detector, frame, det, &ann);
+        overlay::save(&img, &dir.join(format!("{stem}.overlay.png")))?;
+    }
+    match format {
+        Format::Json => writeln!(out, "{rec}")?,
+        Format::Text => {
+            let name = match at.index {
+                Some(k) => PathBuf::from(format!("{}#{k}", file.display())),
+                None => file.to_path_buf(),
+            };
+            writeln!(out, "{}", text_line(&name, det))?
+        }
+    }
+    Ok(())
+}
+
 /// Runs `beadtrack detect`.
 pub fn run(args: DetectArgs) -> Result<ExitCode> {
     let mut cfg = crate::load_config(args.config.as_deref())?;
@@ -211,11 +277,20 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
     for dir in [&args.stages, &args.overlay].into_iter().flatten() {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    let files = beadtrack_io::expand_inputs(&args.paths)?;
+    let format = if args.json { Format::Json } else { args.format };
+    if args.camera.camera.is_some() {
+        return run_live(&args, format, &mut detector);
+    }
+    // A run or capture directory: its frames.
+    let paths: Vec<PathBuf> = args
+        .paths
+        .iter()
+        .map(|p| if p.join("run.json").is_file() && p.join("frames").is_dir() { p.join("frames") } else { p.clone() })
+        .collect();
+    let files = beadtrack_io::expand_inputs(&paths)?;
     if files.is_empty() {
         anyhow::bail!("no PNG or TIFF frames found in {:?}", args.paths);
     }
-    let format = if args.json { Format::Json } else { args.format };
     let want_images = args.stages.is_some() || args.overlay.is_some();
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
@@ -280,37 +355,8 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
             match outcome {
                 Ok((frame, ts, det)) => {
                     found += usize::from(det.found);
-                    let mut rec = record(file, &frame, &det);
-                    if let Some(k) = index {
-                        rec["frame"] = json!(k);
-                        if let Some(t) = ts {
-                            rec["timestamp_s"] = json!(t);
-                        }
-                    }
-                    if let Some(dir) = &args.stages {
-                        let written = write_stages(dir, &stem, &detector)?;
-                        let map: serde_json::Map<String, Value> =
-                            written.into_iter().map(|(k, p)| (k.to_string(), json!(p.display().to_string()))).collect();
-                        rec["stages"] = Value::Object(map);
-                    }
-                    if let Some(dir) = &args.overlay {
-                        let centre = overlay::crop_centre(frame.width(), frame.height(), &det);
-                        let caption = overlay_caption(&stem, &det, centre, args.mm_per_px);
-                        let ann =
-                            overlay::Annotations { mm_per_px: args.mm_per_px, caption: &caption, ..Default::default() };
-                        let img = overlay::of_detector(&detector, &frame, &det, &ann);
-                        overlay::save(&img, &dir.join(format!("{stem}.overlay.png")))?;
-                    }
-                    match format {
-                        Format::Json => writeln!(out, "{rec}")?,
-                        Format::Text => {
-                            let name = match index {
-                                Some(k) => PathBuf::from(format!("{}#{k}", file.display())),
-                                None => file.clone(),
-                            };
-                            writeln!(out, "{}", text_line(&name, &det))?
-                        }
-                    }
+                    let at = Emitted { file, index, stem: &stem, timestamp_s: ts, camera: None };
+                    emit(&args, format, &detector, &mut out, &at, &frame, &det)?;
                 }
                 Err(e) => {
                     failed += 1;
@@ -325,6 +371,69 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
         tracing::warn!("{frames} frames, bead found in {found}, {failed} failed (see the error lines)");
     } else {
         tracing::info!("{frames} frames, bead found in {found}");
+    }
+    Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
+}
+
+/// `beadtrack detect --camera`: live detection, a line per camera frame.
+fn run_live(args: &DetectArgs, format: Format, detector: &mut Detector) -> Result<ExitCode> {
+    use beadtrack_camera::{CameraError, Capture};
+    let fps = match &args.camera.camera {
+        Some(crate::camera::CameraSpec::Synthetic { fps, .. }) => args.camera.fps.unwrap_or(*fps),
+        _ => 25.0,
+    };
+    let camera = crate::camera::open(&args.camera, Some(crate::camera::walk_scene(fps)?))?;
+    let name = camera.describe();
+    tracing::info!("live detection on {name}: {} frames", args.frames);
+    let capture = Capture::start(camera);
+    let timeout = std::time::Duration::from_millis(args.camera.frame_timeout_ms.max(1));
+    let want_images = args.stages.is_some() || args.overlay.is_some();
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let source = PathBuf::from(args.camera.camera.as_ref().map(|c| c.to_string()).unwrap_or_default());
+    let (mut found, mut failed, mut first_ts) = (0u64, 0u64, None);
+    let bar = crate::progress(Some(args.frames), "{bar:40} {pos}/{len} frames  {msg}", false);
+    let mut end = None;
+    for k in 0..args.frames {
+        let f = match capture.next(timeout) {
+            Ok(f) => f,
+            Err(CameraError::Timeout(t)) => {
+                failed += 1;
+                tracing::warn!("frame {k}: no frame within {} ms", t.as_millis());
+                continue;
+            }
+            Err(e) => {
+                end = Some(e);
+                break;
+            }
+        };
+        bar.inc(1);
+        let det = if want_images { detector.detect_with_stages(&f.frame) } else { detector.detect(&f.frame) }
+            .with_context(|| format!("camera frame {}", f.frame_id))?;
+        found += u64::from(det.found);
+        let t0 = *first_ts.get_or_insert(f.timestamp_ns);
+        let stem = format!("live_f{k:05}");
+        let at = Emitted {
+            file: &source,
+            index: Some(k as usize),
+            stem: &stem,
+            timestamp_s: Some(f.timestamp_ns.saturating_sub(t0) as f64 * 1e-9),
+            camera: Some(json!({ "frame_id": f.frame_id, "timestamp_ns": f.timestamp_ns })),
+        };
+        emit(args, format, detector, &mut out, &at, &f.frame, &det)?;
+        out.flush()?;
+    }
+    bar.finish_and_clear();
+    let s = capture.stats();
+    tracing::info!(
+        "{} frames from {name}, bead found in {found}; {} not taken (the detector was busy), the camera lost {}, {} incomplete",
+        s.delivered,
+        s.stale,
+        s.camera_dropped,
+        s.incomplete
+    );
+    if let Some(e) = end {
+        anyhow::bail!("the camera stopped after {} frames: {e}", s.delivered);
     }
     Ok(if failed > 0 { ExitCode::from(1) } else { ExitCode::SUCCESS })
 }

@@ -1,6 +1,7 @@
 //! `beadtrack`: weld bead detection and tracking from infrared (or any grey) frames.
 
 mod bench;
+mod camera;
 mod config_doc;
 mod convert;
 mod detect;
@@ -88,8 +89,12 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// List the cameras beadtrack can reach (GenICam/GigE Vision, V4L2, synthetic).
+    Cameras(camera::CamerasArgs),
+    /// Record every frame a live camera sends into a directory, without tracking.
+    Capture(camera::CaptureArgs),
     /// Track a bead in closed loop on a simulated plate (the main job) or a plate picture, and record the run.
-    Track(track::TrackArgs),
+    Track(Box<track::TrackArgs>),
     /// Evaluate the tracker on every built-in scenario, as in thesis chapter 5.
     Eval(track::EvalArgs),
     /// Recompute a recorded run from its frames and report any difference.
@@ -248,7 +253,9 @@ fn main() -> ExitCode {
         Ok(ExitCode::SUCCESS)
     } else {
         match cli.command {
-            Some(Command::Track(a)) => track::track(a),
+            Some(Command::Track(a)) => track::track(*a),
+            Some(Command::Cameras(a)) => camera::list(a),
+            Some(Command::Capture(a)) => camera::capture(a),
             Some(Command::Eval(a)) => track::eval(a),
             Some(Command::Replay(a)) => track::replay(a),
             Some(Command::Calibrate(a)) => track::calibrate(a),

@@ -251,7 +251,7 @@ pub fn run(
         }
         poses.push([step.pose.x_mm, step.pose.y_mm]);
         let truth_json = t.map(|(d, e, _)| json!({ "offset_mm": d, "distance_to_end_mm": e }));
-        let image = if let AnyFrame::U16(f) = frame { Some(f) } else { None };
+        let image = matches!(frame, AnyFrame::U8(_) | AnyFrame::U16(_)).then_some(frame);
         recorder.record(step.index, image, &json!({ "step": step, "truth": truth_json }))
     });
     let rest = if offsets.len() > 1 { &offsets[1..] } else { &offsets[..] };

@@ -113,7 +113,7 @@ impl RobotLink for JobRobot {
     }
     fn hold(&mut self, why: &str) {
         if let JobRobot::Link(l) = self {
-            RobotLink::hold(l, why);
+            RobotLink::hold(l.as_mut(), why);
         }
     }
 }

@@ -254,6 +254,8 @@ pub(crate) struct Job {
     pub(crate) faults: Option<(LoopFaults, beadtrack_robot::Safety)>,
     /// The faults injected.
     pub(crate) fault_log: FaultLog,
+    /// A live camera instead of the simulator's frames (`--camera`).
+    pub(crate) camera: Option<crate::camera::LiveSource>,
 }
 
 impl Job {
@@ -281,6 +283,7 @@ pub(crate) fn build_job(sc: beadtrack_sim::Scenario, cfg: &JobConfig, seed: u64,
         calibration,
         faults: None,
         fault_log: FaultLog::default(),
+        camera: None,
     })
 }
 
@@ -306,26 +309,38 @@ pub(crate) fn run_job_each(
     cancel: &AtomicBool,
     mut each: impl FnMut(&Step, &AnyFrame, GroundTruth) -> Result<(), String>,
 ) -> run::Outcome {
-    let Job { sim, detector, tracker, robot, seed, faults, fault_log, .. } = job;
+    let Job { sim, detector, tracker, robot, seed, faults, fault_log, camera, .. } = job;
     let tracker: &mut dyn Tracker = tracker.as_mut();
     // The simulator renders through a mutable borrow; truth needs a shared one,
     // so truths are computed from a clone of the (immutable) scenario geometry.
     let truth_sim = sim.clone();
-    let mut source = SimSource { sim, seed: *seed };
     let mut each = |step: &Step, frame: &AnyFrame| each(step, frame, truth_sim.truth(step.pose));
+    let faults = faults.as_ref().map(|(f, s)| (*f, *s, fault_log.clone()));
+    match camera {
+        Some(live) => drive(live, detector, tracker, robot, faults, cancel, &mut each),
+        None => drive(&mut SimSource { sim, seed: *seed }, detector, tracker, robot, faults, cancel, &mut each),
+    }
+}
+
+/// The loop from `source`, through the fault injectors when there are faults.
+fn drive<S: FrameSource>(
+    source: &mut S,
+    detector: &mut Detector,
+    tracker: &mut dyn Tracker,
+    robot: &mut JobRobot,
+    faults: Option<(LoopFaults, beadtrack_robot::Safety, FaultLog)>,
+    cancel: &AtomicBool,
+    each: &mut impl FnMut(&Step, &AnyFrame) -> Result<(), String>,
+) -> run::Outcome {
     match faults {
-        None => run::run_loop(&mut source, detector, tracker, robot, cancel, &mut each),
-        Some((f, safety)) => {
-            let mut source = FaultySource::new(source, *f, fault_log.clone());
+        None => run::run_loop(source, detector, tracker, robot, cancel, each),
+        Some((f, safety, log)) => {
+            let mut source = FaultySource::new(source, f, log.clone());
             // The cap holds what the tracker sends; the faulty robot then
             // executes it (with its error) or refuses it.
-            let mut robot = crate::faults::Capped {
-                inner: FaultyRobot::new(robot, *f, fault_log.clone()),
-                safety: *safety,
-                log: fault_log.clone(),
-                moves: 0,
-            };
-            run::run_loop(&mut source, detector, tracker, &mut robot, cancel, &mut each)
+            let mut robot =
+                crate::faults::Capped { inner: FaultyRobot::new(robot, f, log.clone()), safety, log, moves: 0 };
+            run::run_loop(&mut source, detector, tracker, &mut robot, cancel, each)
         }
     }
 }
@@ -337,6 +352,8 @@ pub(crate) fn run_job_each(
   beadtrack track --scenario seq2a --seed 3 --json
   beadtrack track --scenario-file my-plate.toml --config my-track.toml --out runs/plate7
   beadtrack track --plate-image plate.png --mm-per-px 0.1 --start 24,50 --heading 0 --truth axis.csv
+  beadtrack track --camera synthetic --record all      a live (simulated) camera on its own thread
+  beadtrack track --camera aravis:192.168.10.20 --robot egm://192.168.125.10:6510 --mm-per-px 0.1
 
 A run directory holds frames/frame_NNNNN.png (16-bit), log.jsonl (one line per
 frame: pose, detection, decision, command, ground truth), config.toml,
@@ -380,7 +397,7 @@ pub struct TrackArgs {
     heading: f64,
     /// Camera window on the plate image, WxH pixels.
     #[arg(long, value_name = "WxH", default_value = "320x256")]
-    camera: String,
+    window: String,
     /// The camera's scale (mm per pixel).
     #[arg(long, value_name = "S", default_value_t = 0.1)]
     camera_mm_per_px: f64,
@@ -421,6 +438,27 @@ pub struct TrackArgs {
     /// caps them; each fault is logged (log.jsonl `faults`, faults.json).
     #[arg(long, value_name = "SPEC", value_parser = parse_faults, conflicts_with_all = ["plate_image", "robot"])]
     faults: Option<LoopFaults>,
+    /// Live camera: its spec and settings (see `beadtrack cameras`).
+    #[command(flatten)]
+    live: crate::camera::CameraArgs,
+    /// Live camera: frames let pass after the robot reports its pose before
+    /// one is taken (the first may have been exposed during the move).
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "camera")]
+    settle_frames: u32,
+    /// What the run directory keeps: `used`, the frames the tracker used
+    /// (frames/); `all`, also every frame the camera sent (camera/ and
+    /// camera.jsonl), with a warning when the disk cannot keep up.
+    #[arg(long, value_enum, default_value = "used")]
+    record: RecordArg,
+}
+
+/// What a run records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RecordArg {
+    /// The frames the tracker used.
+    Used,
+    /// Also every frame the camera sent (a live camera).
+    All,
 }
 
 fn parse_faults(s: &str) -> Result<LoopFaults, String> {
@@ -493,27 +531,32 @@ pub(crate) struct RunRecorder {
 impl RunRecorder {
     /// Starts `dir/log.jsonl` (a fresh run directory, see [`fresh_dir`]).
     pub(crate) fn create(dir: &Path) -> Result<RunRecorder> {
-        let log_path = dir.join("log.jsonl");
+        RunRecorder::create_in(&dir.join("log.jsonl"), &dir.join("frames"))
+    }
+
+    /// Starts the log `log_path` for images in `frames` (made if missing).
+    pub(crate) fn create_in(log_path: &Path, frames: &Path) -> Result<RunRecorder> {
+        std::fs::create_dir_all(frames).with_context(|| format!("cannot create {}", frames.display()))?;
         let log = std::fs::OpenOptions::new()
             .create_new(true)
             .append(true)
-            .open(&log_path)
+            .open(log_path)
             .with_context(|| format!("cannot create {}", log_path.display()))?;
-        Ok(RunRecorder { log, log_path, log_len: 0, frames: dir.join("frames") })
+        Ok(RunRecorder { log, log_path: log_path.to_path_buf(), log_len: 0, frames: frames.to_path_buf() })
     }
 
-    /// Records frame `index`: its image, when it has one, then its log line.
-    pub(crate) fn record(
-        &mut self,
-        index: u64,
-        image: Option<&beadtrack_core::Frame<u16>>,
-        line: &Value,
-    ) -> Result<(), String> {
+    /// Records frame `index`: its image, when it has one (a PNG of its own
+    /// depth, 8 or 16 bits), then its log line.
+    pub(crate) fn record(&mut self, index: u64, image: Option<&AnyFrame>, line: &Value) -> Result<(), String> {
         let path = self.frames.join(frame_name(index));
         let pending = pending_frame_path(&self.frames, index);
-        if let Some(f) = image
-            && let Err(e) = beadtrack_io::write_png_u16(&pending, f)
-        {
+        let written = match image {
+            Some(AnyFrame::U8(f)) => beadtrack_io::write_png_u8(&pending, f),
+            Some(AnyFrame::U16(f)) => beadtrack_io::write_png_u16(&pending, f),
+            Some(other) => return Err(format!("frame {index}: {:?} frames are not recorded as PNG", other.kind())),
+            None => Ok(()),
+        };
+        if let Err(e) = written {
             let _ = std::fs::remove_file(&pending);
             return Err(e.to_string());
         }
@@ -559,9 +602,9 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             ))
         };
         let (sx, sy) = parse2(a.start.as_deref().unwrap_or_default(), ',', "--start")?;
-        let (cw, ch) = parse2(&a.camera, 'x', "--camera")?;
+        let (cw, ch) = parse2(&a.window, 'x', "--window")?;
         if !(cw >= 16.0 && ch >= 16.0 && cw <= 8192.0 && ch <= 8192.0 && cw.fract() == 0.0 && ch.fract() == 0.0) {
-            anyhow::bail!("--camera {}: whole pixels, 16..8192 a side", a.camera);
+            anyhow::bail!("--window {}: whole pixels, 16..8192 a side", a.window);
         }
         let plate = crate::plate::PlateArgs {
             image: image.clone(),
@@ -605,18 +648,55 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     if let Some(f) = a.faults {
         job.faults = Some((LoopFaults { seed: f.seed ^ a.seed, ..f }, cfg.robot.safety));
     }
+    if a.live.camera.is_some() && a.plate_image.is_some() {
+        bail!("--camera is a live camera; --plate-image moves a window over a picture: give one");
+    }
+    if a.record == RecordArg::All && a.live.camera.is_none() {
+        bail!("--record all keeps every frame a live camera sends: give --camera");
+    }
+    let dir =
+        fresh_dir(a.out.clone().unwrap_or_else(|| PathBuf::from(format!("target/runs/{scenario}-seed{}", a.seed))))?;
+    let mut camera_tap = None;
+    let mut all_frames = None;
+    let live_truth = matches!(a.live.camera, None | Some(crate::camera::CameraSpec::Synthetic { .. }));
+    if let Some(spec) = &a.live.camera {
+        use crate::camera::{AllFrames, CameraSpec, LiveSource, Scene};
+        let follow = matches!(spec, CameraSpec::Synthetic { .. })
+            .then(|| Arc::new(std::sync::Mutex::new(job.sim.start_pose(a.seed))));
+        if follow.is_none() && a.robot == RobotArg::Sim {
+            bail!(
+                "--camera {spec}: a real camera rides on a real robot: give --robot egm://..., rsi://... or rapid://... \
+                 (with the simulated robot, use --camera synthetic)"
+            );
+        }
+        let scene = follow.as_ref().map(|p| Scene::Follow { sim: job.sim.clone(), seed: a.seed, pose: p.clone() });
+        let cam = crate::camera::open(&a.live, scene)?;
+        tracing::info!("camera: {}", cam.describe());
+        let capture = if a.record == RecordArg::All {
+            let (capture, rx) = beadtrack_camera::Capture::start_recording(cam, 64);
+            let never = Arc::new(AtomicBool::new(false));
+            all_frames = Some(AllFrames::start(rx, &dir.join("camera.jsonl"), &dir.join("camera"), None, never)?);
+            capture
+        } else {
+            beadtrack_camera::Capture::start(cam)
+        };
+        let timeout = std::time::Duration::from_millis(a.live.frame_timeout_ms.max(1));
+        let (mut source, tap) = LiveSource::new(capture, timeout, follow);
+        source.settle_frames = a.settle_frames;
+        job.camera = Some(source);
+        camera_tap = Some(tap);
+    }
     let fault_log = job.fault_log.clone();
     let mut faults_logged = 0;
     let robot_events = job.robot.event_tap();
-    let dir =
-        fresh_dir(a.out.clone().unwrap_or_else(|| PathBuf::from(format!("target/runs/{scenario}-seed{}", a.seed))))?;
     let used = JobConfig { calibration: Some(job.calibration.clone()), ..cfg };
     write_run_file(&dir.join("config.toml"), toml::to_string(&used).unwrap_or_default())?;
     write_run_file(&dir.join("scenario.toml"), scenario_toml)?;
     write_run_file(
         &dir.join("run.json"),
-        json!({ "scenario": scenario, "seed": a.seed, "tracker": a.tracker, "version": env!("CARGO_PKG_VERSION") })
-            .to_string(),
+        json!({ "scenario": scenario, "seed": a.seed, "tracker": a.tracker, "version": env!("CARGO_PKG_VERSION"),
+                "camera": a.live.camera.as_ref().map(|c| c.to_string()), "ground_truth": live_truth })
+        .to_string(),
     )?;
     let cancel = Arc::new(AtomicBool::new(false));
     {
@@ -633,8 +713,14 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     );
     let mut recorder = RunRecorder::create(&dir)?;
     let (steps, outcome) = run_job(&mut job, &cancel, |step, frame, truth| {
-        let AnyFrame::U16(image) = frame else { return Err("the simulator gives 16-bit frames".into()) };
-        let mut line = json!({ "step": step, "truth": truth });
+        let mut line = json!({ "step": step, "truth": if live_truth { json!(truth) } else { Value::Null } });
+        if let Some(tap) = &camera_tap {
+            let (meta, holds) = tap.take();
+            line["camera"] = json!(meta);
+            if !holds.is_empty() {
+                line["camera_holds"] = json!(holds);
+            }
+        }
         let events = robot_events.as_ref().map(beadtrack_robot::EventTap::take).unwrap_or_default();
         if !events.is_empty() {
             line["robot_events"] = json!(events);
@@ -644,9 +730,13 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             faults_logged += faults.len();
             line["faults"] = json!(faults);
         }
-        recorder.record(step.index, Some(image), &line)?;
+        recorder.record(step.index, Some(frame), &line)?;
         bar.set_position(step.index + 1);
-        bar.set_message(format!("offset {:.2} mm  {}", truth.offset_mm, step.decision.action));
+        if live_truth {
+            bar.set_message(format!("offset {:.2} mm  {}", truth.offset_mm, step.decision.action));
+        } else {
+            bar.set_message(step.decision.action.to_string());
+        }
         tracing::debug!(
             frame = step.index,
             x_mm = step.pose.x_mm,
@@ -696,8 +786,55 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             );
         }
     }
+    if let Some(tap) = &camera_tap {
+        let stats = tap.stats();
+        job.camera = None; // stops the capture thread, which ends the queue of --record all
+        let record = all_frames.take().map(crate::camera::AllFrames::finish);
+        let (record, record_error) = match record {
+            Some(Ok(r)) => (Some(r), None),
+            Some(Err(e)) => (None, Some(e)),
+            None => (None, None),
+        };
+        tracing::info!(
+            "camera: {} frames received, {} used, the rest let pass (taken during a move, or older than a newer one); \
+             {} lost by the camera, {} incomplete, {} timeouts",
+            stats.received,
+            outcome.frames,
+            stats.camera_dropped,
+            stats.incomplete,
+            stats.timeouts
+        );
+        if stats.record_dropped > 0 {
+            tracing::warn!(
+                "--record all: {} camera frames were left out of camera/: the disk did not keep up",
+                stats.record_dropped
+            );
+        }
+        if let Some(e) = &record_error {
+            tracing::error!("--record all: {e}");
+        }
+        keep_error(write_run_file(
+            &dir.join("camera.json"),
+            serde_json::to_string_pretty(&json!({ "camera": a.live.camera.as_ref().map(|c| c.to_string()),
+                "stats": stats, "record_all": record, "record_error": record_error }))?,
+        ));
+    }
     let mut summary = summarise(&scenario, a.seed, job.tracker_kind, &job.sim, &steps, &outcome);
     summary.run_dir = Some(dir.display().to_string());
+    if !live_truth {
+        // A live camera over a real plate: the simulated plate's bead is no ground truth.
+        summary.offsets_mm.clear();
+        for v in [
+            &mut summary.mean_offset_mm,
+            &mut summary.max_offset_mm,
+            &mut summary.frac_below_1mm,
+            &mut summary.frac_below_2mm,
+            &mut summary.frac_below_5mm,
+            &mut summary.end_error_mm,
+        ] {
+            *v = f64::NAN;
+        }
+    }
     if job.faults.is_some() {
         // Every injected fault, with those after the last logged frame (a refused move).
         keep_error(write_run_file(&dir.join("faults.json"), serde_json::to_string_pretty(&fault_log.events())?));
@@ -708,6 +845,9 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     }
     if a.json {
         println!("{}", serde_json::to_string(&summary)?);
+    } else if !live_truth {
+        println!("{} images from a live camera (no ground truth); stopped: {}", summary.images, outcome.stop);
+        println!("run directory: {}", dir.display());
     } else {
         println!(
             "{} (seed {}): {} images, offset mean {:.2} mm, max {:.2} mm; {:.0} % < 1 mm, {:.0} % < 2 mm, {:.0} % < 5 mm",
@@ -756,18 +896,119 @@ fn write_report(dir: &Path, json: bool) -> Result<()> {
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:
   beadtrack replay target/runs/seq1a-seed0
+  beadtrack replay captures/plate7                  a `beadtrack capture` directory
+  beadtrack replay --json --mm-per-px 0.12 captures/plate7
 
-Recomputes every detection and decision from the stored frames and poses, with
-the stored config, and reports each difference. Exit status 0 when the replay
-matches the recording exactly, 1 otherwise.")]
+A run directory (`beadtrack track`): recomputes every detection and decision
+from the stored frames and poses, with the stored config, and reports each
+difference. Exit status 0 when the replay matches the recording exactly, 1
+otherwise.
+
+A capture directory (`beadtrack capture`): runs the tracker over the captured
+frames in order and prints for each frame what it found and the move it would
+send (--json: a JSON line per frame). A capture has no poses: the camera is
+taken to stand still, so beadtrack's tracker, which waits for the robot to
+carry out its move, holds after its first one; `--tracker thesis` judges each
+frame alone. Exit status 0 when every frame was read.")]
 pub struct ReplayArgs {
-    /// A run directory written by `beadtrack track`.
-    #[arg(value_name = "RUN_DIR")]
+    /// A run directory written by `beadtrack track`, or a capture directory written by `beadtrack capture`.
+    #[arg(value_name = "DIR")]
     dir: PathBuf,
+    /// A capture: the job config (default configs/track.toml).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// A capture: the tracker.
+    #[arg(long, value_enum, default_value = "beadtrack")]
+    tracker: TrackerArg,
+    /// A capture: the camera's scale on the plate, mm per pixel, when the config has no [calibration].
+    #[arg(long, value_name = "S")]
+    mm_per_px: Option<f64>,
+    /// A capture: one JSON line per frame.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Whether `dir` was written by `beadtrack capture`.
+pub(crate) fn is_capture_dir(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+        .is_some_and(|v| v["kind"] == "capture")
+}
+
+/// `beadtrack replay` of a capture directory: the tracker over its frames.
+fn replay_capture(a: &ReplayArgs) -> Result<ExitCode> {
+    let cfg = JobConfig::load(a.config.as_deref())?;
+    let calibration = match (&cfg.calibration, a.mm_per_px) {
+        (_, Some(s)) if !(s.is_finite() && s > 0.0) => bail!("--mm-per-px {s}: a positive number of mm"),
+        (_, Some(s)) => Calibration::with_scale(s),
+        (Some(c), None) => c.clone(),
+        (None, None) => bail!("a capture has no calibration: give --mm-per-px, or a --config with [calibration]"),
+    };
+    let log = a.dir.join("capture.jsonl");
+    let text = std::fs::read_to_string(&log).with_context(|| format!("cannot read {}", log.display()))?;
+    let lines: Vec<Value> = text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    if lines.is_empty() {
+        bail!("{}: no frame is logged", log.display());
+    }
+    let mut detector = Detector::new(a.tracker.detect_config(&cfg))?;
+    let mut tracker = a.tracker.build(&cfg, calibration);
+    let source = DirSource { dir: a.dir.join("frames") };
+    let mut step = Step::empty();
+    let mut found = 0usize;
+    let mut first_stop: Option<(u64, StopReason)> = None;
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    for (k, line) in lines.iter().enumerate() {
+        let k = k as u64;
+        let frame = beadtrack_io::read_frame(&run_frame_path(&source.dir, k))
+            .with_context(|| format!("{}: frame {k}", a.dir.display()))?;
+        run::process_frame(&mut detector, tracker.as_mut(), &frame, Pose::default(), k, &mut step)
+            .with_context(|| format!("frame {k}"))?;
+        // The thesis tracker judges each frame's detection; beadtrack's tracks the bead in its own profiles.
+        let bead = step.detection.found
+            || step.decision.state.as_ref().is_some_and(|s| s.mode == beadtrack_track::bead::TrackMode::Track);
+        found += usize::from(bead);
+        if let Some(stop) = step.decision.stop.take()
+            && first_stop.is_none()
+        {
+            first_stop = Some((k, stop));
+        }
+        let m = step.decision.command;
+        if a.json {
+            writeln!(
+                out,
+                "{}",
+                json!({ "index": k, "frame_id": line["frame_id"], "timestamp_ns": line["timestamp_ns"],
+                        "found": bead, "action": step.decision.action.as_str(),
+                        "move_mm": [m.dx_mm, m.dy_mm], "rotate_deg": m.dtheta_deg })
+            )?;
+        } else {
+            writeln!(
+                out,
+                "frame {k:>5} (camera id {}): {}; {} {:+.2}, {:+.2} mm",
+                line["frame_id"],
+                if bead { "bead" } else { "no bead" },
+                step.decision.action.as_str(),
+                m.dx_mm,
+                m.dy_mm
+            )?;
+        }
+    }
+    out.flush()?;
+    let stop = match &first_stop {
+        Some((k, r)) => format!("the tracker would stop at frame {k}: {r}"),
+        None => "the tracker would not stop".into(),
+    };
+    tracing::info!("replay of capture {}: {} frames, bead found in {found}; {stop}", a.dir.display(), lines.len());
+    Ok(ExitCode::SUCCESS)
 }
 
 /// Runs `beadtrack replay`.
 pub fn replay(a: ReplayArgs) -> Result<ExitCode> {
+    if is_capture_dir(&a.dir) {
+        return replay_capture(&a);
+    }
     let log = a.dir.join("log.jsonl");
     if !log.is_file() {
         bail!("{} is not a run directory (no log.jsonl)", a.dir.display());

@@ -154,8 +154,8 @@ const ROWS: &[(&str, &str, &str, i32)] = &[
         1,
     ),
     (
-        "--camera too small",
-        "track --plate-image {d}/plate.png --mm-per-px 0.5 --start 1,1 --camera 10x10",
+        "--window too small",
+        "track --plate-image {d}/plate.png --mm-per-px 0.5 --start 1,1 --window 10x10",
         "whole pixels, 16..8192 a side",
         1,
     ),

@@ -96,6 +96,13 @@ pub trait FrameSource {
     fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, CaptureError>;
 }
 
+/// A borrowed source is a source (for wrappers such as the fault injector).
+impl<S: FrameSource + ?Sized> FrameSource for &mut S {
+    fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, CaptureError> {
+        (**self).capture(pose, index)
+    }
+}
+
 /// Why a capture gave no frame.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum CaptureError {
