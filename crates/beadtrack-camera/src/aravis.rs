@@ -75,6 +75,10 @@ pub struct AravisSettings {
     pub frame_rate_hz: Option<f64>,
     /// Buffers in the stream's pool (default 8).
     pub buffers: Option<usize>,
+    /// GigE Vision: ask the camera to resend lost packets (Aravis's default,
+    /// `None`); `Some(false)` takes a frame with a lost packet as incomplete
+    /// at once, without the resend's latency.
+    pub packet_resend: Option<bool>,
 }
 
 /// A camera streaming through Aravis.
@@ -154,6 +158,17 @@ impl AravisCamera {
         camera.set_acquisition_mode(AcquisitionMode::Continuous).map_err(err("setting continuous acquisition"))?;
         let payload = camera.payload().map_err(err("reading the payload size"))? as usize;
         let stream = camera.create_stream().map_err(|e| CameraError::Lost(format!("opening the stream: {e}")))?;
+        if let Some(resend) = settings.packet_resend {
+            use glib::prelude::Cast;
+            match stream.downcast_ref::<aravis::GvStream>() {
+                Some(gv) => gv.set_packet_resend(if resend {
+                    aravis::GvStreamPacketResend::Always
+                } else {
+                    aravis::GvStreamPacketResend::Never
+                }),
+                None => tracing::warn!("packet_resend is for GigE Vision streams; ignored"),
+            }
+        }
         for _ in 0..settings.buffers.unwrap_or(8).clamp(2, 256) {
             stream.push_buffer(aravis::Buffer::new_allocate(payload));
         }

@@ -51,6 +51,7 @@ fn frames_from_the_fake_gige_camera_have_their_size_format_ids_and_timestamps() 
         exposure_us: Some(2000.0),
         frame_rate_hz: Some(100.0),
         buffers: Some(8),
+        packet_resend: None,
     };
     let cam = AravisCamera::open(Some("127.0.0.1"), &settings).unwrap();
     assert_eq!(cam.pixel_format(), "Mono16");
@@ -84,19 +85,20 @@ fn packet_loss_on_the_wire_shows_as_incomplete_or_dropped_frames() {
             "-r 0.3",
         );
     }
-    let settings = AravisSettings { frame_rate_hz: Some(100.0), ..Default::default() };
+    // Without resends, a frame with a lost packet is incomplete at once.
+    let settings = AravisSettings { frame_rate_hz: Some(100.0), packet_resend: Some(false), ..Default::default() };
     let cam = AravisCamera::open(Some("127.0.0.1"), &settings).unwrap();
     let capture = Capture::start(Box::new(cam));
     let mut got = 0;
     let t = std::time::Instant::now();
-    while got < 40 && t.elapsed() < Duration::from_secs(20) {
+    while got < 200 && t.elapsed() < Duration::from_secs(30) {
         if capture.next(Duration::from_secs(3)).is_ok() {
             got += 1;
         }
     }
     let s = capture.stats();
-    eprintln!("30 % packet loss: {s:?}");
-    assert!(s.incomplete + s.camera_dropped > 0, "30 % packet loss lost nothing: {s:?}");
+    eprintln!("10 % packet loss: {s:?}");
+    assert!(s.incomplete + s.camera_dropped > 0, "10 % packet loss lost nothing: {s:?}");
 }
 
 #[test]

@@ -189,6 +189,7 @@ fn open_aravis(id: Option<&str>, args: &CameraArgs) -> Result<Box<dyn Camera>> {
         exposure_us: args.exposure_us,
         frame_rate_hz: args.fps,
         buffers: None,
+        packet_resend: None,
     };
     Ok(Box::new(beadtrack_camera::aravis::AravisCamera::open(id, &settings)?))
 }
