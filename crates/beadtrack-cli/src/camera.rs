@@ -146,12 +146,12 @@ fn feature_missing(feature: &str, packages: &str) -> anyhow::Error {
     )
 }
 
-/// Opens the camera `args` names.
-pub fn open(args: &CameraArgs, scene: Option<Scene>) -> Result<Box<dyn Camera>> {
+/// Opens the camera `args` names; `scene` makes the synthetic camera's plate.
+pub fn open(args: &CameraArgs, scene: impl FnOnce(f64) -> Result<Scene>) -> Result<Box<dyn Camera>> {
     let spec = args.camera.as_ref().context("no --camera given")?;
     match spec {
         CameraSpec::Synthetic { fps, unplug_after, lose_every } => {
-            let scene = scene.context("the synthetic camera needs a simulated plate")?;
+            let scene = scene(args.fps.unwrap_or(*fps))?;
             let render: Box<dyn FnMut(u64) -> AnyFrame + Send> = match scene {
                 Scene::Follow { mut sim, seed, pose } => {
                     Box::new(move |k| AnyFrame::U16(sim.render(*lock(&pose), seed, k)))
@@ -530,20 +530,13 @@ pub fn walk_scene(fps: f64) -> Result<Scene> {
     Ok(Scene::Walk { sim: Simulator::new(sc), seed: 0, step_mm: 20.0 / fps.max(0.1) })
 }
 
-fn synthetic_fps(args: &CameraArgs) -> f64 {
-    match &args.camera {
-        Some(CameraSpec::Synthetic { fps, .. }) => args.fps.unwrap_or(*fps),
-        _ => 25.0,
-    }
-}
-
 /// Runs `beadtrack capture`.
 pub fn capture(a: CaptureArgs) -> Result<ExitCode> {
     let spec = a.camera.camera.clone().context("`beadtrack capture` needs --camera (see `beadtrack cameras`)")?;
     if a.frames == 0 {
         bail!("--frames 0: nothing to capture");
     }
-    let camera = open(&a.camera, Some(walk_scene(synthetic_fps(&a.camera))?))?;
+    let camera = open(&a.camera, walk_scene)?;
     let description = camera.describe();
     let dir = crate::track::fresh_dir(a.out.clone())?;
     write_run_file(
@@ -601,7 +594,10 @@ pub fn capture(a: CaptureArgs) -> Result<ExitCode> {
         "frames": record.written,
         "asked": a.frames,
         "stop": stop,
-        "capture": stats,
+        // Nothing takes the newest frame here: `stale` and `delivered` would mean nothing.
+        "capture": { "received": stats.received, "camera_dropped": stats.camera_dropped,
+                     "incomplete": stats.incomplete, "timeouts": stats.timeouts,
+                     "record_dropped": stats.record_dropped },
         "record": record,
         "record_error": record_error,
         "dir": dir.display().to_string(),

@@ -378,11 +378,7 @@ pub fn run(args: DetectArgs) -> Result<ExitCode> {
 /// `beadtrack detect --camera`: live detection, a line per camera frame.
 fn run_live(args: &DetectArgs, format: Format, detector: &mut Detector) -> Result<ExitCode> {
     use beadtrack_camera::{CameraError, Capture};
-    let fps = match &args.camera.camera {
-        Some(crate::camera::CameraSpec::Synthetic { fps, .. }) => args.camera.fps.unwrap_or(*fps),
-        _ => 25.0,
-    };
-    let camera = crate::camera::open(&args.camera, Some(crate::camera::walk_scene(fps)?))?;
+    let camera = crate::camera::open(&args.camera, crate::camera::walk_scene)?;
     let name = camera.describe();
     tracing::info!("live detection on {name}: {} frames", args.frames);
     let capture = Capture::start(camera);

@@ -359,7 +359,13 @@ A run directory holds frames/frame_NNNNN.png (16-bit), log.jsonl (one line per
 frame: pose, detection, decision, command, ground truth), config.toml,
 scenario.toml, run.json and summary.json; with --report, report.html. Ctrl-C
 stops cleanly after the current frame.
-`beadtrack replay DIR` recomputes a run from its frames.")]
+`beadtrack replay DIR` recomputes a run from its frames.
+
+With --camera, frames come from a live camera on its own thread: each log
+line has the camera's frame_id and timestamp_ns, camera.json its counters;
+--record all adds every frame it sent (camera/, camera.jsonl). When no frame
+comes within --frame-timeout-ms the robot holds (logged as camera_holds). A
+real camera's plate has no ground truth, so no offsets nor scenario.toml.")]
 pub struct TrackArgs {
     /// A built-in scenario (see `beadtrack scenarios`); default seq1a.
     #[arg(long, value_name = "NAME")]
@@ -669,7 +675,10 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
                  (with the simulated robot, use --camera synthetic)"
             );
         }
-        let scene = follow.as_ref().map(|p| Scene::Follow { sim: job.sim.clone(), seed: a.seed, pose: p.clone() });
+        let scene = |_fps: f64| match &follow {
+            Some(p) => Ok(Scene::Follow { sim: job.sim.clone(), seed: a.seed, pose: p.clone() }),
+            None => bail!("the synthetic camera needs a simulated plate"),
+        };
         let cam = crate::camera::open(&a.live, scene)?;
         tracing::info!("camera: {}", cam.describe());
         let capture = if a.record == RecordArg::All {
@@ -691,7 +700,10 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
     let robot_events = job.robot.event_tap();
     let used = JobConfig { calibration: Some(job.calibration.clone()), ..cfg };
     write_run_file(&dir.join("config.toml"), toml::to_string(&used).unwrap_or_default())?;
-    write_run_file(&dir.join("scenario.toml"), scenario_toml)?;
+    if live_truth {
+        // A real camera's plate is not the simulated one: no scenario, so no report draws its axis as the truth.
+        write_run_file(&dir.join("scenario.toml"), scenario_toml)?;
+    }
     write_run_file(
         &dir.join("run.json"),
         json!({ "scenario": scenario, "seed": a.seed, "tracker": a.tracker, "version": env!("CARGO_PKG_VERSION"),

@@ -192,3 +192,27 @@ fn camera_mistakes_are_clear_errors() {
         assert!(stderr(&out).contains("--features v4l"), "{}", stderr(&out));
     }
 }
+
+#[test]
+fn live_detection_writes_a_line_and_an_overlay_per_camera_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let overlay = tmp.path().join("overlay");
+    let out = beadtrack(&[
+        "detect",
+        "--camera",
+        "synthetic:fps=100",
+        "--frames",
+        "4",
+        "--overlay",
+        overlay.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let det: Vec<Value> =
+        String::from_utf8_lossy(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(det.len(), 4);
+    let ids: Vec<u64> = det.iter().map(|l| l["camera"]["frame_id"].as_u64().unwrap()).collect();
+    assert!(ids.windows(2).all(|w| w[1] > w[0]), "{ids:?}");
+    assert!(det.iter().all(|l| l["found"] == true && l["width"] == 320));
+    assert_eq!(pngs(&overlay), 4);
+    assert!(overlay.join("live_f00003.overlay.png").is_file());
+}

@@ -49,13 +49,19 @@ fn cameras_lists_and_capture_records_the_fake_gige_camera_for_detect_and_replay(
     let dir = tmp.path().join("cap");
     let out = in_namespace(&format!(
         "\"$BT\" cameras --json || exit 1\n\
+         \"$BT\" detect --camera aravis:127.0.0.1 --frames 3 --overlay {0}.overlay > {0}.live.jsonl || exit 1\n\
          \"$BT\" capture --camera aravis:127.0.0.1 --pixel-format Mono16 --roi 0,0,320,256 --fps 50 \
-         --exposure-us 2000 --frames 40 --json -o {}",
+         --exposure-us 2000 --frames 40 --json -o {0}",
         dir.display()
     ));
     let all = text(&out);
     assert!(out.status.success(), "{all}");
     assert!(all.contains("\"camera\":\"aravis:Aravis-Fake-GV07\""), "not listed: {all}");
+    // Live detection: a line per frame, with the camera's ids, and its overlays.
+    let live = lines(&tmp.path().join("cap.live.jsonl"));
+    assert_eq!(live.len(), 3);
+    assert!(live.iter().all(|l| l["camera"]["frame_id"].as_u64().is_some() && l["width"] == 512), "{live:?}");
+    assert_eq!(std::fs::read_dir(tmp.path().join("cap.overlay")).unwrap().count(), 3);
     let summary: Value = all.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).next_back().unwrap();
     assert_eq!(summary["frames"], 40, "{summary}");
     assert_eq!(summary["capture"]["camera_dropped"], 0, "{summary}");
