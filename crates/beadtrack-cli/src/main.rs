@@ -6,6 +6,7 @@ mod config_doc;
 mod convert;
 mod detect;
 mod faults;
+mod map;
 mod measure;
 mod overlay;
 mod plate;
@@ -127,6 +128,8 @@ Every key of a scenario file is described in docs/scenarios.md.")]
     Render(sim::RenderArgs),
     /// Play a robot controller (ABB EGM, KUKA RSI or the RAPID module) on loopback, to run a robot link against.
     RobotEmulator(robot::EmulatorArgs),
+    /// Stitch a run's frames into a plate map in mm (a mosaic), for NDT.
+    Map(map::MapArgs),
     /// Write the HTML report of a run directory or an eval directory.
     Report(report::ReportArgs),
     /// Print the reference of every config key, as markdown (docs/config.md).
@@ -268,6 +271,7 @@ fn main() -> ExitCode {
             Some(Command::Render(a)) => sim::render(a),
             Some(Command::RobotEmulator(a)) => robot::emulate(a),
             Some(Command::Report(a)) => report::run(a),
+            Some(Command::Map(a)) => map::run(a),
             Some(Command::ConfigReference) => {
                 print!("{}", config_doc::markdown());
                 Ok(ExitCode::SUCCESS)

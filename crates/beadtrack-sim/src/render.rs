@@ -623,6 +623,27 @@ impl Simulator {
         }
     }
 
+    /// The half widths of bead `b` at `s_mm` along it, mm, on the left and
+    /// on the right of travel (as seen in the image, y down): the nominal
+    /// half width and each edge's wobble, as rendered. The bead's true local
+    /// centre is `(left - right) / 2` to the left of its axis, its width
+    /// `left + right`.
+    pub fn bead_half_widths_mm(&self, b: usize, s_mm: f64) -> Option<[f64; 2]> {
+        let k = self.bead_k.get(b)?;
+        let half = 0.5 * (k.width0_mm + k.dwidth_per_mm * s_mm);
+        if k.wobble_mm <= 0.0 {
+            return Some([half, half]);
+        }
+        let t = s_mm * k.inv_wobble_period;
+        let side = |i: usize| {
+            let w = 0.6 * self.sin.sin_turns(t + k.wobble_phase[i])
+                + 0.4 * self.sin.sin_turns(2.7 * t + k.wobble_phase[i + 1]);
+            // As `bead_value`: half_per_mm · 2 · wobble px is `wobble` mm.
+            half + k.wobble_mm * w
+        };
+        Some([side(0), side(2)])
+    }
+
     /// The ground truth for a pose.
     pub fn truth(&self, pose: Pose) -> GroundTruth {
         let cam = &self.sc.camera;
