@@ -224,6 +224,8 @@ fn write_outputs(
         "covered_mm2": covered as f64 * mosaic.mm_per_px * mosaic.mm_per_px,
         "frames": mosaic.frames,
         "frames_missing": missing,
+        "frames_registered": mosaic.placement.iter().filter(|p| p.registered).count(),
+        "placement": mosaic.placement,
         "bead_stations": geometry.stations.len(),
         "bead_found": found,
         "truth": truth,

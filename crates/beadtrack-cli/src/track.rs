@@ -123,15 +123,23 @@ impl TrackerArg {
     }
 }
 
-/// The simulator as a frame source.
+/// The simulator as a frame source: the frame is taken where the camera
+/// is, the reported pose less the robot's report error.
 struct SimSource<'a> {
     sim: &'a mut Simulator,
     seed: u64,
+    report: Option<beadtrack_sim::ReportError>,
+}
+
+/// The camera's true pose for a reported one.
+fn true_pose(pose: Pose, report: Option<&beadtrack_sim::ReportError>) -> Pose {
+    let e = report.map_or([0.0; 2], |r| r.get());
+    Pose::new(pose.x_mm - e[0], pose.y_mm - e[1], pose.theta_deg)
 }
 
 impl FrameSource for SimSource<'_> {
     fn capture(&mut self, pose: Pose, index: u64) -> Result<AnyFrame, CaptureError> {
-        Ok(AnyFrame::U16(self.sim.render(pose, self.seed, index)))
+        Ok(AnyFrame::U16(self.sim.render(true_pose(pose, self.report.as_ref()), self.seed, index)))
     }
 }
 
@@ -314,11 +322,17 @@ pub(crate) fn run_job_each(
     // The simulator renders through a mutable borrow; truth needs a shared one,
     // so truths are computed from a clone of the (immutable) scenario geometry.
     let truth_sim = sim.clone();
-    let mut each = |step: &Step, frame: &AnyFrame| each(step, frame, truth_sim.truth(step.pose));
+    let report = match robot {
+        JobRobot::Sim(r) if camera.is_none() && sim.scenario().robot.report_error_mm > 0.0 => Some(r.report_error()),
+        _ => None,
+    };
+    let truth_report = report.clone();
+    let mut each =
+        |step: &Step, frame: &AnyFrame| each(step, frame, truth_sim.truth(true_pose(step.pose, truth_report.as_ref())));
     let faults = faults.as_ref().map(|(f, s)| (*f, *s, fault_log.clone()));
     match camera {
         Some(live) => drive(live, detector, tracker, robot, faults, cancel, &mut each),
-        None => drive(&mut SimSource { sim, seed: *seed }, detector, tracker, robot, faults, cancel, &mut each),
+        None => drive(&mut SimSource { sim, seed: *seed, report }, detector, tracker, robot, faults, cancel, &mut each),
     }
 }
 

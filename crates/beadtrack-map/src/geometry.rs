@@ -254,7 +254,14 @@ mod tests {
                 image.as_mut_slice()[j * w + i] = (6000.0 + bead) as u16;
             }
         }
-        Mosaic { image, covered: Frame::filled(w, h, 1), mm_per_px: m, origin_mm: [0.0, 0.0], frames: 1 }
+        Mosaic {
+            image,
+            covered: Frame::filled(w, h, 1),
+            mm_per_px: m,
+            origin_mm: [0.0, 0.0],
+            frames: 1,
+            placement: Vec::new(),
+        }
     }
 
     #[test]

@@ -8,6 +8,7 @@
 
 pub mod geometry;
 pub mod mosaic;
+mod register;
 
 pub use geometry::{BeadGeometry, GeometryConfig, Station};
-pub use mosaic::{MapError, Mosaic, MosaicConfig, PlacedFrame};
+pub use mosaic::{MapError, Mosaic, MosaicConfig, PlacedFrame, Placement};

@@ -15,6 +15,8 @@
 
 use beadtrack_core::{AnyFrame, Frame, Pose};
 use beadtrack_track::Calibration;
+
+use crate::register::Correlator;
 use serde::{Deserialize, Serialize};
 
 /// How to build a mosaic.
@@ -28,16 +30,30 @@ pub struct MosaicConfig {
     /// A frame's weight ramps from 0 at its border to 1 this far inside, px
     /// (`None`: half the frame's shorter side).
     pub feather_px: Option<f64>,
-    /// Take out the camera's own shading along the direction of travel (the
-    /// lamp and the lens, which ride with the camera), estimated from the
-    /// run's frames: the mean level of each image column (or row) across
-    /// all frames, less its overall mean.
+    /// Take out the camera's own shading (the lamp and the lens, which ride
+    /// with the camera), estimated from the run's frames: each frame's
+    /// difference from the blend of all, averaged per camera pixel. Needs
+    /// three frames of one size.
     pub flat_field: bool,
+    /// Refine each frame's logged pose by registering it on the frames before it (phase correlation).
+    pub register: bool,
+    /// Registration moves a frame at most this far from its logged pose, mm.
+    pub max_shift_mm: f64,
+    /// The smallest correlation peak-to-sidelobe ratio that counts as a match.
+    pub min_psr: f64,
 }
 
 impl Default for MosaicConfig {
     fn default() -> Self {
-        MosaicConfig { mm_per_px: None, max_pixels: 60_000_000, feather_px: None, flat_field: true }
+        MosaicConfig {
+            mm_per_px: None,
+            max_pixels: 60_000_000,
+            feather_px: None,
+            flat_field: true,
+            register: true,
+            max_shift_mm: 1.0,
+            min_psr: 10.0,
+        }
     }
 }
 
@@ -63,6 +79,8 @@ pub struct Mosaic {
     pub origin_mm: [f64; 2],
     /// Frames placed.
     pub frames: usize,
+    /// How each frame was placed, in the order given.
+    pub placement: Vec<Placement>,
 }
 
 /// Why no mosaic.
@@ -98,9 +116,8 @@ fn frame_to_plate(cal: &Calibration, pose: Pose, w: usize, h: usize, u: f64, v: 
     [pose.x_mm + d[0], pose.y_mm + d[1]]
 }
 
-/// A frame's samples as f32, less the camera's shading (`offsets` along
-/// image columns, or rows when `along_rows`).
-fn samples(f: &AnyFrame, shading: Option<&Shading>) -> Result<Vec<f32>, MapError> {
+/// A frame's samples as f32, less the camera's shading (per camera pixel).
+fn samples(f: &AnyFrame, shading: Option<&[f32]>) -> Result<Vec<f32>, MapError> {
     let mut out: Vec<f32> = match f {
         AnyFrame::U8(x) => x.as_slice().iter().map(|&v| f32::from(v)).collect(),
         AnyFrame::U16(x) => x.as_slice().iter().map(|&v| f32::from(v)).collect(),
@@ -108,50 +125,279 @@ fn samples(f: &AnyFrame, shading: Option<&Shading>) -> Result<Vec<f32>, MapError
             return Err(MapError::Input(format!("{:?} frames are not mapped (8- or 16-bit counts)", other.kind())));
         }
     };
-    let w = f.width();
     if let Some(sh) = shading
-        && sh.offsets.len() == if sh.along_rows { f.height() } else { w }
+        && sh.len() == out.len()
     {
-        for (k, v) in out.iter_mut().enumerate() {
-            *v -= sh.offsets[if sh.along_rows { k / w } else { k % w }];
+        for (v, s) in out.iter_mut().zip(sh) {
+            *v -= s;
         }
     }
     Ok(out)
 }
 
-/// The camera's shading along its direction of travel.
-struct Shading {
-    /// Travel runs along image rows (v), not columns (u).
-    along_rows: bool,
-    /// The level of each column (or row) less the mean, counts.
-    offsets: Vec<f32>,
+/// The weighted sums of a mosaic being blended.
+struct Accum {
+    w: usize,
+    h: usize,
+    sum: Vec<f32>,
+    weight: Vec<f32>,
 }
 
-/// Estimates [`Shading`] from frames of one size, when the camera moved.
-fn shading(frames: &[PlacedFrame<'_>], cal: &Calibration) -> Option<Shading> {
-    let (w, h) = (frames.first()?.frame.width(), frames.first()?.frame.height());
-    if frames.len() < 3 || frames.iter().any(|p| p.frame.width() != w || p.frame.height() != h) {
-        return None;
+impl Accum {
+    fn new(w: usize, h: usize) -> Accum {
+        Accum { w, h, sum: vec![0.0; w * h], weight: vec![0.0; w * h] }
     }
-    let (mut du, mut dv) = (0.0, 0.0);
-    for pair in frames.windows(2) {
-        let (a, b) = (pair[0].pose, pair[1].pose);
-        let d = cal.workobject_to_image(b.x_mm - a.x_mm, b.y_mm - a.y_mm, a.theta_deg);
-        du += d[0].abs();
-        dv += d[1].abs();
+
+    fn clear(&mut self) {
+        self.sum.fill(0.0);
+        self.weight.fill(0.0);
     }
-    let along_rows = dv > du;
-    let n = if along_rows { h } else { w };
-    let mut sum = vec![0f64; n];
-    for p in frames {
-        let data = samples(p.frame, None).ok()?;
-        for (k, v) in data.iter().enumerate() {
-            sum[if along_rows { k / w } else { k % w }] += f64::from(*v);
+
+    /// The blend at mosaic pixel `(x, y)` (bilinear), where all four neighbours are covered.
+    fn sample(&self, x: f64, y: f64) -> Option<f32> {
+        if !(x >= 0.0 && y >= 0.0 && x <= (self.w - 1) as f64 && y <= (self.h - 1) as f64) {
+            return None;
+        }
+        let (x0, y0) = ((x as usize).min(self.w.saturating_sub(2)), (y as usize).min(self.h.saturating_sub(2)));
+        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+        let mut acc = 0.0;
+        for (dx, dy, wt) in
+            [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)]
+        {
+            let k = (y0 + dy).min(self.h - 1) * self.w + (x0 + dx).min(self.w - 1);
+            if self.weight[k] <= 0.0 {
+                return None;
+            }
+            acc += wt * self.sum[k] / self.weight[k];
+        }
+        Some(acc)
+    }
+}
+
+/// How one frame was placed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Placement {
+    /// The shift added to the logged pose by registration, plate mm.
+    pub correction_mm: [f64; 2],
+    /// Whether registration found the frame on the mosaic (else it stays
+    /// at its logged pose).
+    pub registered: bool,
+    /// Peak-to-sidelobe ratio of its correlation peak (0 when not registered).
+    pub psr: f64,
+}
+
+/// A frame's geometry on the mosaic grid: where each mosaic pixel falls in it.
+struct Footprint {
+    w: usize,
+    h: usize,
+    i0: usize,
+    i1: usize,
+    j0: usize,
+    j1: usize,
+    base: [f64; 2],
+    di: [f64; 2],
+    dj: [f64; 2],
+}
+
+impl Footprint {
+    fn new(
+        cal: &Calibration,
+        pose: Pose,
+        w: usize,
+        h: usize,
+        m: f64,
+        origin_mm: [f64; 2],
+        (mw, mh): (usize, usize),
+    ) -> Footprint {
+        let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for (u, v) in [(0.0, 0.0), (w as f64 - 1.0, 0.0), (0.0, h as f64 - 1.0), (w as f64 - 1.0, h as f64 - 1.0)] {
+            let q = frame_to_plate(cal, pose, w, h, u, v);
+            for a in 0..2 {
+                lo[a] = lo[a].min((q[a] - origin_mm[a]) / m);
+                hi[a] = hi[a].max((q[a] - origin_mm[a]) / m);
+            }
+        }
+        // Plate → frame is affine: the frame position of mosaic (i, j) is
+        // base + i·di + j·dj.
+        let to_frame = |i: f64, j: f64| {
+            let q = [origin_mm[0] + i * m - pose.x_mm, origin_mm[1] + j * m - pose.y_mm];
+            let d = cal.workobject_to_image(q[0], q[1], pose.theta_deg);
+            [cx + d[0], cy + d[1]]
+        };
+        let base = to_frame(0.0, 0.0);
+        let (ei, ej) = (to_frame(1.0, 0.0), to_frame(0.0, 1.0));
+        let clampi = |v: f64, n: usize| (v.max(0.0) as usize).min(n - 1);
+        Footprint {
+            w,
+            h,
+            i0: clampi(lo[0].floor(), mw),
+            i1: clampi(hi[0].ceil(), mw),
+            j0: clampi(lo[1].floor(), mh),
+            j1: clampi(hi[1].ceil(), mh),
+            base,
+            di: [ei[0] - base[0], ei[1] - base[1]],
+            dj: [ej[0] - base[0], ej[1] - base[1]],
         }
     }
-    let per = (frames.len() * if along_rows { w } else { h }) as f64;
-    let mean = sum.iter().sum::<f64>() / (per * n as f64);
-    Some(Shading { along_rows, offsets: sum.iter().map(|s| (s / per - mean) as f32).collect() })
+
+    /// The frame position of mosaic pixel `(i, j)`.
+    fn at(&self, i: usize, j: usize) -> [f64; 2] {
+        let (i, j) = (i as f64, j as f64);
+        [self.base[0] + i * self.di[0] + j * self.dj[0], self.base[1] + i * self.di[1] + j * self.dj[1]]
+    }
+
+    /// The frame's value (bilinear) and blending weight at frame position `(u, v)`, if inside.
+    fn sample(&self, data: &[f32], [u, v]: [f64; 2], feather: f64) -> Option<(f32, f32)> {
+        let (w, h) = (self.w, self.h);
+        let (wl, hl) = (w as f64 - 1.0, h as f64 - 1.0);
+        if !(u >= 0.0 && v >= 0.0 && u <= wl && v <= hl) {
+            return None;
+        }
+        let (u0, v0) = ((u as usize).min(w.saturating_sub(2)), (v as usize).min(h.saturating_sub(2)));
+        let (fu, fv) = ((u - u0 as f64) as f32, (v - v0 as f64) as f32);
+        let at = |x: usize, y: usize| data[(y.min(h - 1)) * w + x.min(w - 1)];
+        let top = at(u0, v0) * (1.0 - fu) + at(u0 + 1, v0) * fu;
+        let bottom = at(u0, v0 + 1) * (1.0 - fu) + at(u0 + 1, v0 + 1) * fu;
+        let edge = u.min(wl - u).min(v).min(hl - v);
+        let ramp = ((edge + 0.5) / feather).min(1.0);
+        Some((top * (1.0 - fv) + bottom * fv, (ramp * ramp) as f32))
+    }
+}
+
+/// The frames and the grid they go onto.
+struct Layout<'a, 'f> {
+    frames: &'a [PlacedFrame<'f>],
+    cal: &'a Calibration,
+    m: f64,
+    origin_mm: [f64; 2],
+    size: (usize, usize),
+    feather_px: Option<f64>,
+}
+
+impl Layout<'_, '_> {
+    fn pose(&self, k: usize, c: [f64; 2]) -> Pose {
+        let p = self.frames[k].pose;
+        Pose::new(p.x_mm + c[0], p.y_mm + c[1], p.theta_deg)
+    }
+
+    fn footprint(&self, k: usize, c: [f64; 2]) -> Footprint {
+        let f = self.frames[k].frame;
+        Footprint::new(self.cal, self.pose(k, c), f.width(), f.height(), self.m, self.origin_mm, self.size)
+    }
+
+    fn feather(&self, k: usize) -> f64 {
+        let f = self.frames[k].frame;
+        self.feather_px.unwrap_or(0.5 * f.width().min(f.height()) as f64).max(1e-6)
+    }
+
+    /// Adds frame `k`, shifted by `c` mm, to `acc`.
+    fn splat(&self, acc: &mut Accum, k: usize, data: &[f32], c: [f64; 2]) {
+        let fp = self.footprint(k, c);
+        let feather = self.feather(k);
+        for j in fp.j0..=fp.j1 {
+            for i in fp.i0..=fp.i1 {
+                if let Some((value, wt)) = fp.sample(data, fp.at(i, j), feather) {
+                    let q = j * acc.w + i;
+                    acc.sum[q] += wt * value;
+                    acc.weight[q] += wt;
+                }
+            }
+        }
+    }
+
+    /// Blends every frame into `acc`.
+    fn blend(&self, acc: &mut Accum, corr: &[[f64; 2]], shade: Option<&[f32]>) -> Result<(), MapError> {
+        acc.clear();
+        for (k, &c) in corr.iter().enumerate() {
+            self.splat(acc, k, &samples(self.frames[k].frame, shade)?, c);
+        }
+        Ok(())
+    }
+
+    /// Frame `k` against the blend so far: the correction that lines it up, mm.
+    fn register(
+        &self,
+        acc: &Accum,
+        k: usize,
+        data: &[f32],
+        c: [f64; 2],
+        corr: &mut Correlator,
+        cfg: &MosaicConfig,
+    ) -> Option<([f64; 2], f64)> {
+        let fp = self.footprint(k, c);
+        let (bw, bh) = (fp.i1 - fp.i0 + 1, fp.j1 - fp.j0 + 1);
+        let mut a = vec![0f32; bw * bh];
+        let mut b = vec![0f32; bw * bh];
+        let mut valid = vec![false; bw * bh];
+        for j in fp.j0..=fp.j1 {
+            for i in fp.i0..=fp.i1 {
+                let q = (j - fp.j0) * bw + (i - fp.i0);
+                let uv = fp.at(i, j);
+                // A margin inside the frame: its border pixels are its least reliable.
+                if uv[0] < 2.0 || uv[1] < 2.0 || uv[0] > fp.w as f64 - 3.0 || uv[1] > fp.h as f64 - 3.0 {
+                    continue;
+                }
+                let k2 = j * acc.w + i;
+                if acc.weight[k2] <= 0.0 {
+                    continue;
+                }
+                if let Some((v, _)) = fp.sample(data, uv, 1.0) {
+                    a[q] = v;
+                    b[q] = acc.sum[k2] / acc.weight[k2];
+                    valid[q] = true;
+                }
+            }
+        }
+        let s = corr.shift(&a, &b, &valid, (bw, bh), cfg.max_shift_mm / self.m, cfg.min_psr)?;
+        // The frame's content sits d px off the mosaic's: move it back.
+        Some(([-s.d_px[0] * self.m, -s.d_px[1] * self.m], s.psr))
+    }
+
+    /// The camera's fixed shading, refined: each frame against the blend
+    /// (both with `shade` taken out), averaged per camera pixel. The scene
+    /// cancels, since every frame saw the same plate; what rides with the
+    /// camera does not.
+    fn shading(&self, acc: &Accum, corr: &[[f64; 2]], shade: &mut [f32]) -> Result<(), MapError> {
+        let (w, h) = (self.frames[0].frame.width(), self.frames[0].frame.height());
+        let mut sum = vec![0f64; w * h];
+        let mut count = vec![0u32; w * h];
+        for (k, &c) in corr.iter().enumerate() {
+            let data = samples(self.frames[k].frame, Some(shade))?;
+            let pose = self.pose(k, c);
+            // Frame pixel → mosaic pixel is affine too.
+            let to_mosaic = |u: f64, v: f64| {
+                let q = frame_to_plate(self.cal, pose, w, h, u, v);
+                [(q[0] - self.origin_mm[0]) / self.m, (q[1] - self.origin_mm[1]) / self.m]
+            };
+            let base = to_mosaic(0.0, 0.0);
+            let (eu, ev) = (to_mosaic(1.0, 0.0), to_mosaic(0.0, 1.0));
+            let (du, dv) = ([eu[0] - base[0], eu[1] - base[1]], [ev[0] - base[0], ev[1] - base[1]]);
+            for v in 0..h {
+                for u in 0..w {
+                    let (uf, vf) = (u as f64, v as f64);
+                    let x = base[0] + uf * du[0] + vf * dv[0];
+                    let y = base[1] + uf * du[1] + vf * dv[1];
+                    if let Some(b) = acc.sample(x, y) {
+                        sum[v * w + u] += f64::from(data[v * w + u] - b);
+                        count[v * w + u] += 1;
+                    }
+                }
+            }
+        }
+        let (mut total, mut n) = (0.0, 0usize);
+        for (s, (&sm, &c)) in shade.iter_mut().zip(sum.iter().zip(&count)) {
+            if c > 0 {
+                *s += (sm / f64::from(c)) as f32;
+                total += f64::from(*s);
+                n += 1;
+            }
+        }
+        // The shading has no mean: the map keeps the frames' own level.
+        let mean = if n > 0 { (total / n as f64) as f32 } else { 0.0 };
+        shade.iter_mut().for_each(|s| *s -= mean);
+        Ok(())
+    }
 }
 
 impl Mosaic {
@@ -167,9 +413,13 @@ impl Mosaic {
         {
             return Err(MapError::Input(format!("feather_px {f}: 0 or more pixels")));
         }
+        if !(cfg.max_shift_mm.is_finite() && cfg.max_shift_mm >= 0.0) {
+            return Err(MapError::Input(format!("max_shift_mm {}: 0 or more mm", cfg.max_shift_mm)));
+        }
         if frames.is_empty() {
             return Err(MapError::NoFrames);
         }
+        let margin = if cfg.register && frames.len() >= 2 { cfg.max_shift_mm } else { 0.0 };
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for (k, p) in frames.iter().enumerate() {
             let (w, h) = (p.frame.width(), p.frame.height());
@@ -177,11 +427,14 @@ impl Mosaic {
             if ![pose.x_mm, pose.y_mm, pose.theta_deg].iter().all(|v| v.is_finite()) {
                 return Err(MapError::Input(format!("frame {k}: pose {pose:?} is not finite")));
             }
+            if w < 2 || h < 2 {
+                return Err(MapError::Input(format!("frame {k}: {w} x {h} pixels is too small to map")));
+            }
             for (u, v) in [(0.0, 0.0), (w as f64 - 1.0, 0.0), (0.0, h as f64 - 1.0), (w as f64 - 1.0, h as f64 - 1.0)] {
                 let q = frame_to_plate(cal, pose, w, h, u, v);
                 for a in 0..2 {
-                    lo[a] = lo[a].min(q[a]);
-                    hi[a] = hi[a].max(q[a]);
+                    lo[a] = lo[a].min(q[a] - margin);
+                    hi[a] = hi[a].max(q[a] + margin);
                 }
             }
         }
@@ -200,87 +453,65 @@ impl Mosaic {
             return Err(too_large(wf, hf));
         }
         let (mw, mh) = (wf as usize, hf as usize);
-        let mut sum = vec![0f32; mw * mh];
-        let mut weight = vec![0f32; mw * mh];
-        let shade = if cfg.flat_field { shading(frames, cal) } else { None };
-        for p in frames {
-            let data = samples(p.frame, shade.as_ref())?;
-            Self::splat(p, &data, cal, m, origin_mm, (mw, mh), cfg.feather_px, &mut sum, &mut weight);
+        let layout = Layout { frames, cal, m, origin_mm, size: (mw, mh), feather_px: cfg.feather_px };
+        let n = frames.len();
+        let mut acc = Accum::new(mw, mh);
+        let mut corr = vec![[0.0; 2]; n];
+        let mut placement = vec![Placement { correction_mm: [0.0; 2], registered: false, psr: 0.0 }; n];
+        let (w0, h0) = (frames[0].frame.width(), frames[0].frame.height());
+        let one_size = frames.iter().all(|p| p.frame.width() == w0 && p.frame.height() == h0);
+        let mut shade = (cfg.flat_field && n >= 3 && one_size).then(|| vec![0f32; w0 * h0]);
+        if let Some(sh) = shade.as_mut() {
+            layout.blend(&mut acc, &corr, None)?;
+            layout.shading(&acc, &corr, sh)?;
         }
+        if cfg.register && n >= 2 {
+            // Each frame against the blend of those before it. The blend
+            // hangs on frame 0's pose, error and all; the mean correction of
+            // the frames registered so far estimates that error, so each
+            // frame's search starts there and is bounded around it: the
+            // bound is on the frame's own pose error.
+            acc.clear();
+            let mut correlator = Correlator::default();
+            let (mut sum, mut count) = ([0.0; 2], 1.0);
+            for k in 0..n {
+                let data = samples(frames[k].frame, shade.as_deref())?;
+                let prior = [sum[0] / count, sum[1] / count];
+                corr[k] = prior;
+                if k > 0
+                    && let Some((d, psr)) = layout.register(&acc, k, &data, prior, &mut correlator, cfg)
+                    && d[0].hypot(d[1]) <= cfg.max_shift_mm
+                {
+                    corr[k] = [prior[0] + d[0], prior[1] + d[1]];
+                    placement[k] = Placement { correction_mm: corr[k], registered: true, psr };
+                    sum = [sum[0] + corr[k][0], sum[1] + corr[k][1]];
+                    count += 1.0;
+                }
+                layout.splat(&mut acc, k, &data, corr[k]);
+            }
+            // Hung on the mean of the registered poses instead of frame 0's.
+            let mc = [sum[0] / count, sum[1] / count];
+            for c in &mut corr {
+                *c = [c[0] - mc[0], c[1] - mc[1]];
+            }
+            for (k, p) in placement.iter_mut().enumerate() {
+                p.correction_mm = corr[k];
+            }
+        }
+        if let Some(sh) = shade.as_mut() {
+            layout.blend(&mut acc, &corr, Some(sh))?;
+            layout.shading(&acc, &corr, sh)?;
+        }
+        layout.blend(&mut acc, &corr, shade.as_deref())?;
         let mut image = Frame::<u16>::filled(mw, mh, 0);
         let mut covered = Frame::<u8>::filled(mw, mh, 0);
-        for (k, (&s, &wt)) in sum.iter().zip(&weight).enumerate() {
+        for (k, (&s, &wt)) in acc.sum.iter().zip(&acc.weight).enumerate() {
             if wt > 0.0 {
                 image.as_mut_slice()[k] = (s / wt).round().clamp(0.0, 65535.0) as u16;
                 covered.as_mut_slice()[k] = 1;
             }
         }
-        Ok(Mosaic { image, covered, mm_per_px: m, origin_mm, frames: frames.len() })
-    }
-
-    /// Adds one frame's weighted samples to the sums.
-    #[allow(clippy::too_many_arguments)]
-    fn splat(
-        p: &PlacedFrame<'_>,
-        data: &[f32],
-        cal: &Calibration,
-        m: f64,
-        origin_mm: [f64; 2],
-        (mw, mh): (usize, usize),
-        feather_px: Option<f64>,
-        sum: &mut [f32],
-        weight: &mut [f32],
-    ) {
-        let (w, h) = (p.frame.width(), p.frame.height());
-        let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
-        // The frame's footprint in mosaic pixels.
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for (u, v) in [(0.0, 0.0), (w as f64 - 1.0, 0.0), (0.0, h as f64 - 1.0), (w as f64 - 1.0, h as f64 - 1.0)] {
-            let q = frame_to_plate(cal, p.pose, w, h, u, v);
-            for a in 0..2 {
-                lo[a] = lo[a].min((q[a] - origin_mm[a]) / m);
-                hi[a] = hi[a].max((q[a] - origin_mm[a]) / m);
-            }
-        }
-        let i0 = lo[0].floor().max(0.0) as usize;
-        let i1 = (hi[0].ceil() as usize).min(mw - 1);
-        let j0 = lo[1].floor().max(0.0) as usize;
-        let j1 = (hi[1].ceil() as usize).min(mh - 1);
-        // Plate → frame is affine: the frame position of mosaic (i, j) is
-        // base + i·di + j·dj.
-        let to_frame = |i: f64, j: f64| {
-            let q = [origin_mm[0] + i * m - p.pose.x_mm, origin_mm[1] + j * m - p.pose.y_mm];
-            let d = cal.workobject_to_image(q[0], q[1], p.pose.theta_deg);
-            [cx + d[0], cy + d[1]]
-        };
-        let base = to_frame(0.0, 0.0);
-        let (ei, ej) = (to_frame(1.0, 0.0), to_frame(0.0, 1.0));
-        let di = [ei[0] - base[0], ei[1] - base[1]];
-        let dj = [ej[0] - base[0], ej[1] - base[1]];
-        let (wl, hl) = (w as f64 - 1.0, h as f64 - 1.0);
-        let feather = feather_px.unwrap_or(0.5 * w.min(h) as f64).max(1e-6);
-        for j in j0..=j1 {
-            for i in i0..=i1 {
-                let u = base[0] + i as f64 * di[0] + j as f64 * dj[0];
-                let v = base[1] + i as f64 * di[1] + j as f64 * dj[1];
-                if !(u >= 0.0 && v >= 0.0 && u <= wl && v <= hl) {
-                    continue;
-                }
-                let (u0, v0) =
-                    ((u.floor() as usize).min(w.saturating_sub(2)), (v.floor() as usize).min(h.saturating_sub(2)));
-                let (fu, fv) = ((u - u0 as f64) as f32, (v - v0 as f64) as f32);
-                let at = |x: usize, y: usize| data[(y.min(h - 1)) * w + x.min(w - 1)];
-                let top = at(u0, v0) * (1.0 - fu) + at(u0 + 1, v0) * fu;
-                let bottom = at(u0, v0 + 1) * (1.0 - fu) + at(u0 + 1, v0 + 1) * fu;
-                let value = top * (1.0 - fv) + bottom * fv;
-                let edge = u.min(wl - u).min(v).min(hl - v);
-                let ramp = ((edge + 0.5) / feather).min(1.0);
-                let wt = (ramp * ramp) as f32;
-                let k = j * mw + i;
-                sum[k] += wt * value;
-                weight[k] += wt;
-            }
-        }
+        Ok(Mosaic { image, covered, mm_per_px: m, origin_mm, frames: n, placement })
     }
 
     /// The plate point (workobject mm) of mosaic pixel `(i, j)`.
@@ -417,7 +648,13 @@ mod tests {
         assert!(worst < 6.0, "worst error {worst} counts of a 3000-count pattern");
         // The corners of the span are where the frames reach.
         let first = frame_to_plate(&cal, poses[0], 160, 120, 0.0, 0.0);
-        assert!((m.origin_mm[0] - first[0]).abs() < 0.1 + 1e-9 && m.origin_mm[0] <= first[0] + 1e-9);
+        // A margin of the registration's bound around them.
+        let reach = m.origin_mm[0] - (first[0] - MosaicConfig::default().max_shift_mm);
+        assert!(reach.abs() < 0.1 + 1e-9 && reach <= 1e-9, "{reach}");
+        // The frames were where their poses say: registration leaves them there.
+        for p in &m.placement[1..] {
+            assert!(p.registered && p.correction_mm[0].hypot(p.correction_mm[1]) < 0.02, "{p:?}");
+        }
         assert!(m.sample([10.0, 5.0]).is_some() && m.sample([0.0, 40.0]).is_none());
     }
 

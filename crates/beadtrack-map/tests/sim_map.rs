@@ -107,3 +107,62 @@ fn the_true_axis_runs_along_the_mosaics_warm_ridge() {
     eprintln!("on the ridge at {ridge} of {n} points");
     assert!(n > 100 && ridge as f64 >= 0.95 * n as f64, "{ridge} of {n}");
 }
+
+/// Poses logged with an error (a robot's reported pose is not where the
+/// camera was, and frame and pose are matched by arrival time): registration
+/// puts the frames back, to within a fraction of a pixel, and no frame
+/// further than the bound.
+#[test]
+fn registration_undoes_pose_errors_within_its_bound() {
+    let (sim, frames) = along_bead("seq1a", 6.0);
+    let cal = Calibration::with_scale(sim.scenario().camera.mm_per_px);
+    // A known error per frame, up to ±0.35 mm on each axis, drawn from a fixed sequence.
+    let err: Vec<[f64; 2]> = (0..frames.len())
+        .map(|k| {
+            let a = (k as f64 * 2.399_963).sin();
+            let b = (k as f64 * 1.618_034 + 0.5).cos();
+            [0.35 * a, 0.35 * b]
+        })
+        .collect();
+    let placed: Vec<PlacedFrame> = frames
+        .iter()
+        .zip(&err)
+        .map(|((frame, pose), e)| PlacedFrame {
+            frame,
+            pose: Pose::new(pose.x_mm + e[0], pose.y_mm + e[1], pose.theta_deg),
+        })
+        .collect();
+    let rms = |m: &Mosaic| {
+        // The placed pose against the true one; the map as a whole may sit
+        // off by the mean error (nothing in the frames tells where the
+        // plate is), so that is taken out.
+        let resid: Vec<[f64; 2]> =
+            err.iter().zip(&m.placement).map(|(e, p)| [e[0] + p.correction_mm[0], e[1] + p.correction_mm[1]]).collect();
+        let n = resid.len() as f64;
+        let mean = [resid.iter().map(|r| r[0]).sum::<f64>() / n, resid.iter().map(|r| r[1]).sum::<f64>() / n];
+        (resid.iter().map(|r| (r[0] - mean[0]).powi(2) + (r[1] - mean[1]).powi(2)).sum::<f64>() / n).sqrt()
+    };
+    let off = Mosaic::build(&placed, &cal, &MosaicConfig { register: false, ..Default::default() }).unwrap();
+    let on = Mosaic::build(&placed, &cal, &MosaicConfig::default()).unwrap();
+    let registered = on.placement.iter().filter(|p| p.registered).count();
+    eprintln!(
+        "placement error {:.3} mm RMS unregistered, {:.3} mm registered ({registered} of {} frames)",
+        rms(&off),
+        rms(&on),
+        frames.len()
+    );
+    assert!(rms(&off) > 0.3, "{}", rms(&off));
+    // Sub-pixel: the camera's pixel is 0.1 mm.
+    assert!(rms(&on) < 0.1, "{}", rms(&on));
+    assert!(registered + 1 >= frames.len() * 9 / 10, "{registered}");
+    // A bound of 0.3 mm: no frame moves further, whatever the match says.
+    let tight = Mosaic::build(&placed, &cal, &MosaicConfig { max_shift_mm: 0.3, ..Default::default() }).unwrap();
+    let mean_c =
+        |m: &Mosaic, a: usize| m.placement.iter().map(|p| p.correction_mm[a]).sum::<f64>() / m.placement.len() as f64;
+    let worst = tight
+        .placement
+        .iter()
+        .map(|p| (p.correction_mm[0] - mean_c(&tight, 0)).hypot(p.correction_mm[1] - mean_c(&tight, 1)))
+        .fold(0.0, f64::max);
+    assert!(worst <= 0.6 + 1e-9, "a frame moved {worst} mm under a 0.3 mm bound");
+}

@@ -26,5 +26,5 @@ pub mod scenario;
 pub mod synthetic;
 
 pub use render::{BeadTruth, GroundTruth, Simulator};
-pub use robot::SimRobot;
+pub use robot::{ReportError, SimRobot};
 pub use scenario::{Scenario, ScenarioError};

@@ -116,6 +116,8 @@ struct BeadConsts {
     inv_wobble_period: f64,
     /// Phases (turns) of the two sines of each edge: [left a, left b, right a, right b].
     wobble_phase: [f64; 4],
+    /// Index into `Simulator::gaps` of this bead's first gap, and their number.
+    gaps: (usize, usize),
 }
 
 /// Camera pose as a map between image pixels and plate millimetres.
@@ -165,6 +167,8 @@ pub struct Simulator {
     fixed_pattern: Vec<f32>,
     sin: SinTable,
     bead_k: Vec<BeadConsts>,
+    /// Every bead's gaps, `[from, to]` mm along it (`BeadConsts::gaps` indexes).
+    gaps: Vec<[f64; 2]>,
     /// Spatter spots: centre, radius (mm), gain.
     spatter: Vec<(Spot, f64, f64)>,
     // Per-frame buffers.
@@ -268,7 +272,7 @@ impl Simulator {
         let paths: Vec<BeadPath> = sc.beads.iter().map(|b| b.path.build()).collect();
         let pieces = paths.iter().map(chords).collect();
         let m = cam.mm_per_px;
-        let bead_k = sc
+        let mut bead_k = sc
             .beads
             .iter()
             .zip(&paths)
@@ -283,8 +287,14 @@ impl Simulator {
                 wobble_mm: b.edge_wobble_mm,
                 inv_wobble_period: 1.0 / b.edge_wobble_period_mm.max(1e-6),
                 wobble_phase: [rng.random(), rng.random(), rng.random(), rng.random()],
+                gaps: (0, 0),
             })
-            .collect();
+            .collect::<Vec<BeadConsts>>();
+        let mut gaps = Vec::new();
+        for (k, b) in bead_k.iter_mut().zip(&sc.beads) {
+            k.gaps = (gaps.len(), b.gaps.len());
+            gaps.extend(b.gaps.iter().map(|g| [g.at_mm, g.at_mm + g.length_mm]));
+        }
         let mut spatter = Vec::new();
         for (b, p) in sc.beads.iter().zip(&paths) {
             let n = (b.spatter_per_100mm * p.length_mm() / 100.0).round() as usize;
@@ -301,6 +311,7 @@ impl Simulator {
         Simulator {
             spatter,
             bead_k,
+            gaps,
             pieces,
             sin: SinTable::new(),
             paths,
@@ -480,6 +491,16 @@ impl Simulator {
         if edge <= 0.0 {
             return 0.0;
         }
+        let mut edge = edge;
+        for g in &self.gaps[k.gaps.0..k.gaps.0 + k.gaps.1] {
+            // The bead ends and starts again over the soft edge's width.
+            let soft = 1.0 / (k.inv_soft * k.half_per_mm * 2.0);
+            let inside = smoothstep((s_mm - g[0]) / soft + 0.5).min(smoothstep((g[1] - s_mm) / soft + 0.5));
+            edge *= 1.0 - inside;
+        }
+        if edge <= 0.0 {
+            return 0.0;
+        }
         let r = (d_px / half).min(1.0);
         let crown = (1.0 - r * r).max(0.0).sqrt();
         let mut v = k.contrast * edge * (0.55 + 0.45 * crown);
@@ -642,6 +663,11 @@ impl Simulator {
             half + k.wobble_mm * w
         };
         Some([side(0), side(2)])
+    }
+
+    /// The gaps of bead `b`, `[from, to]` mm along it.
+    pub fn bead_gaps_mm(&self, b: usize) -> &[[f64; 2]] {
+        self.bead_k.get(b).map_or(&[], |k| &self.gaps[k.gaps.0..k.gaps.0 + k.gaps.1])
     }
 
     /// The ground truth for a pose.

@@ -4,6 +4,8 @@
 //! [`RobotLink`], the trait the real robot links implement.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use beadtrack_core::{Move, Pose, RobotError, RobotLink};
 use rand::rngs::SmallRng;
@@ -23,6 +25,25 @@ pub struct SimRobot {
     cfg: RobotSim,
     area: [f64; 4],
     rng: SmallRng,
+    report_rng: SmallRng,
+    report_error: ReportError,
+}
+
+/// The error of the pose the robot last reported (`robot.report_error_mm`),
+/// shared with whoever renders the frame at the true pose.
+#[derive(Debug, Clone, Default)]
+pub struct ReportError(Arc<[AtomicU64; 2]>);
+
+impl ReportError {
+    /// The last error, mm (x, y): the reported pose less the true one.
+    pub fn get(&self) -> [f64; 2] {
+        [f64::from_bits(self.0[0].load(Ordering::Relaxed)), f64::from_bits(self.0[1].load(Ordering::Relaxed))]
+    }
+
+    fn set(&self, e: [f64; 2]) {
+        self.0[0].store(e[0].to_bits(), Ordering::Relaxed);
+        self.0[1].store(e[1].to_bits(), Ordering::Relaxed);
+    }
 }
 
 impl SimRobot {
@@ -37,7 +58,14 @@ impl SimRobot {
             cfg: sc.robot.clone(),
             area: [-m, sc.plate.width_mm + m, -m, sc.plate.height_mm + m],
             rng: SmallRng::seed_from_u64(seed ^ 0x0b07_0000),
+            report_rng: SmallRng::seed_from_u64(seed ^ 0x7e90_0000),
+            report_error: ReportError::default(),
         }
+    }
+
+    /// The error of the last reported pose, as it changes.
+    pub fn report_error(&self) -> ReportError {
+        self.report_error.clone()
     }
 
     /// The true pose now, without advancing a frame.
@@ -66,6 +94,15 @@ impl RobotLink for SimRobot {
             }
             self.queue.pop_front();
             self.pose = self.pose.moved(m);
+        }
+        let s = self.cfg.report_error_mm;
+        if s > 0.0 {
+            let e = [
+                s * self.report_rng.sample::<f64, _>(StandardNormal),
+                s * self.report_rng.sample::<f64, _>(StandardNormal),
+            ];
+            self.report_error.set(e);
+            return Ok(Pose::new(self.pose.x_mm + e[0], self.pose.y_mm + e[1], self.pose.theta_deg));
         }
         Ok(self.pose)
     }

@@ -156,6 +156,20 @@ pub struct Bead {
     /// Relative brightness of a spatter bead.
     #[serde(default = "default_spatter_gain")]
     pub spatter_gain: f64,
+    /// Stretches along the bead where it is missing (lack of fusion, a stop
+    /// and restart): the plate shows through.
+    #[serde(default)]
+    pub gaps: Vec<Gap>,
+}
+
+/// A stretch of bead that is missing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gap {
+    /// Where it starts, mm along the bead from its start.
+    pub at_mm: f64,
+    /// Its length along the bead, mm.
+    pub length_mm: f64,
 }
 
 fn default_wobble_period() -> f64 {
@@ -294,11 +308,16 @@ pub struct RobotSim {
     pub lag_frames: usize,
     /// The working area is the plate grown by this margin (mm).
     pub margin_mm: f64,
+    /// σ of the error of each reported pose (mm, per axis), independent per
+    /// frame: the robot's absolute accuracy, and frames matched to poses by
+    /// arrival time. The camera is where the robot is; it says it is here
+    /// plus this error.
+    pub report_error_mm: f64,
 }
 
 impl Default for RobotSim {
     fn default() -> Self {
-        RobotSim { error_mm: 0.0, error_deg: 0.0, lag_frames: 0, margin_mm: 20.0 }
+        RobotSim { error_mm: 0.0, error_deg: 0.0, lag_frames: 0, margin_mm: 20.0, report_error_mm: 0.0 }
     }
 }
 
@@ -421,6 +440,11 @@ impl Scenario {
             nonneg(&f("spatter_gain"), b.spatter_gain)?;
             let path = b.path.build();
             at_most(&format!("{} (its length, mm)", f("path")), path.length_mm(), 100_000.0)?;
+            at_most(&format!("{} (their number)", f("gaps")), b.gaps.len() as f64, 1000.0)?;
+            for (k, g) in b.gaps.iter().enumerate() {
+                nonneg(&format!("{}[{k}].at_mm", f("gaps")), g.at_mm)?;
+                pos(&format!("{}[{k}].length_mm", f("gaps")), g.length_mm)?;
+            }
             let spots = b.spatter_per_100mm * path.length_mm() / 100.0;
             if spots > 100_000.0 {
                 return err(
@@ -480,6 +504,8 @@ impl Scenario {
         nonneg("robot.error_mm", r.error_mm)?;
         nonneg("robot.error_deg", r.error_deg)?;
         nonneg("robot.margin_mm", r.margin_mm)?;
+        nonneg("robot.report_error_mm", r.report_error_mm)?;
+        at_most("robot.report_error_mm", r.report_error_mm, 100.0)?;
         Ok(())
     }
 }
