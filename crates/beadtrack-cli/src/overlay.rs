@@ -412,6 +412,48 @@ pub fn of_detector(
     render(&images.stretch, &images.edges, det, crop_centre(frame.width(), frame.height(), det), ann)
 }
 
+/// Drawing on a picture in its own pixels, for other pictures than a
+/// frame's overlay (the bead map): lines, dots and text.
+pub struct Sketch(Canvas);
+
+impl Sketch {
+    /// A sketch on `img`.
+    pub fn new(img: RgbImage) -> Sketch {
+        let image_w = img.width();
+        Sketch(Canvas { img, scale: 1.0, image_w })
+    }
+
+    /// A line between two pixel positions; `dash` pixels on and off when given.
+    pub fn line(&mut self, a: (f64, f64), b: (f64, f64), c: Rgb<u8>, dash: Option<usize>) {
+        self.0.line_canvas(a, b, c, dash, false);
+    }
+
+    /// A 3 × 3 dot.
+    pub fn dot(&mut self, at: (f64, f64), c: Rgb<u8>) {
+        self.0.marker_at(at, 1.0, Marker::Dot, c, false);
+    }
+
+    /// A box outline between two corners.
+    pub fn rect(&mut self, a: (f64, f64), b: (f64, f64), c: Rgb<u8>) {
+        for (p, q) in
+            [((a.0, a.1), (b.0, a.1)), ((b.0, a.1), (b.0, b.1)), ((b.0, b.1), (a.0, b.1)), ((a.0, b.1), (a.0, a.1))]
+        {
+            self.line(p, q, c, None);
+        }
+    }
+
+    /// Text in the 8×8 font on a dark box, top-left at `(x, y)`.
+    pub fn label(&mut self, x: i64, y: i64, s: &str, c: Rgb<u8>) {
+        self.0.fill(x - 1, y - 1, x + 8 * s.chars().count() as i64 + 1, y + 9, PANEL);
+        self.0.text(x, y, s, c);
+    }
+
+    /// The picture drawn.
+    pub fn into_image(self) -> RgbImage {
+        self.0.img
+    }
+}
+
 /// Saves an overlay PNG.
 pub fn save(img: &RgbImage, path: &Path) -> Result<()> {
     img.save_with_format(path, image::ImageFormat::Png).with_context(|| format!("cannot write {}", path.display()))

@@ -133,7 +133,7 @@ impl RobotLink for IdealRobot {
 }
 
 /// Reads the ground-truth polyline (`x_px,y_px` per vertex) in mm.
-fn read_truth(path: &Path, mm_per_px: f64) -> Result<Vec<[f64; 2]>> {
+pub(crate) fn read_truth(path: &Path, mm_per_px: f64) -> Result<Vec<[f64; 2]>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
     let header: String =
@@ -227,9 +227,15 @@ pub fn run(
         &dir.join("run.json"),
         json!({ "plate_image": p.image.display().to_string(), "plate_mm_per_px": p.mm_per_px, "start_mm": p.start_mm,
                 "heading_deg": p.heading_deg, "camera": [p.camera.0, p.camera.1], "camera_mm_per_px": p.camera_mm_per_px,
-                "noise": p.noise, "seed": p.seed, "tracker": kind, "version": env!("CARGO_PKG_VERSION") })
+                "noise": p.noise, "seed": p.seed, "tracker": kind, "version": env!("CARGO_PKG_VERSION"),
+                "truth": p.truth.as_ref().map(|_| "truth.csv") })
         .to_string(),
     )?;
+    // The truth goes with the run: `beadtrack map` measures against it.
+    if let Some(t) = &p.truth {
+        let text = std::fs::read_to_string(t).with_context(|| format!("cannot read {}", t.display()))?;
+        crate::track::write_run_file(&dir.join("truth.csv"), text)?;
+    }
     let cancel = Arc::new(AtomicBool::new(false));
     {
         let c = cancel.clone();

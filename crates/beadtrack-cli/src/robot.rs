@@ -74,7 +74,7 @@ impl EgmModeArg {
 /// The robot of a run.
 pub enum JobRobot {
     /// Simulated.
-    Sim(SimRobot),
+    Sim(Box<SimRobot>),
     /// A streaming link.
     Link(Box<StreamLink>),
     /// The RAPID socket link.
@@ -131,7 +131,7 @@ impl JobRobot {
             );
         }
         match arg {
-            RobotArg::Sim => Ok(JobRobot::Sim(sim)),
+            RobotArg::Sim => Ok(JobRobot::Sim(Box::new(sim))),
             RobotArg::Egm(addr) => {
                 let mode = match egm_mode {
                     EgmModeArg::Pose => EgmMode::PoseGuidance,

@@ -47,6 +47,8 @@ pub struct Station {
     pub contrast: Option<f64>,
     /// Signed distance of the centre from the reference line, mm (left of travel positive).
     pub deviation_mm: Option<f64>,
+    /// Whether the map covers the station (else nothing can be said of it).
+    pub covered: bool,
 }
 
 /// The bead along its length.
@@ -145,7 +147,9 @@ fn measure_along(mosaic: &Mosaic, guide: &[[f64; 2]], cfg: &GeometryConfig) -> B
                     .then((b.position - n as f64).abs().total_cmp(&(a.position - n as f64).abs()))
             })
             .copied();
-        let mut st = Station { s_mm, guide_mm: g, centre_mm: None, width_mm: None, contrast: None, deviation_mm: None };
+        let covered = profile[n].is_finite();
+        let mut st =
+            Station { s_mm, guide_mm: g, centre_mm: None, width_mm: None, contrast: None, deviation_mm: None, covered };
         if let Some(f) = best
             && let Some((left, right)) = edges(&profile, f.position, f.width.max(width_samples))
         {
@@ -261,6 +265,7 @@ mod tests {
             origin_mm: [0.0, 0.0],
             frames: 1,
             placement: Vec::new(),
+            footprints_mm: Vec::new(),
         }
     }
 

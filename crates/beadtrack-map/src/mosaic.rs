@@ -31,9 +31,9 @@ pub struct MosaicConfig {
     /// (`None`: half the frame's shorter side).
     pub feather_px: Option<f64>,
     /// Take out the camera's own shading (the lamp and the lens, which ride
-    /// with the camera), estimated from the run's frames: each frame's
-    /// difference from the blend of all, averaged per camera pixel. Needs
-    /// three frames of one size.
+    /// with the camera), estimated from the run's frames: a gain per camera
+    /// pixel, its mean over the frames where it saw the plate, over that of
+    /// the well-lit part of the view. Needs three frames of one size.
     pub flat_field: bool,
     /// Refine each frame's logged pose by registering it on the frames before it (phase correlation).
     pub register: bool,
@@ -81,6 +81,9 @@ pub struct Mosaic {
     pub frames: usize,
     /// How each frame was placed, in the order given.
     pub placement: Vec<Placement>,
+    /// Each frame's corners on the plate as placed (after registration),
+    /// mm, in order around it.
+    pub footprints_mm: Vec<[[f64; 2]; 4]>,
 }
 
 /// Why no mosaic.
@@ -116,7 +119,7 @@ fn frame_to_plate(cal: &Calibration, pose: Pose, w: usize, h: usize, u: f64, v: 
     [pose.x_mm + d[0], pose.y_mm + d[1]]
 }
 
-/// A frame's samples as f32, less the camera's shading (per camera pixel).
+/// A frame's samples as f32, divided by the camera's shading (a gain per camera pixel).
 fn samples(f: &AnyFrame, shading: Option<&[f32]>) -> Result<Vec<f32>, MapError> {
     let mut out: Vec<f32> = match f {
         AnyFrame::U8(x) => x.as_slice().iter().map(|&v| f32::from(v)).collect(),
@@ -128,8 +131,8 @@ fn samples(f: &AnyFrame, shading: Option<&[f32]>) -> Result<Vec<f32>, MapError> 
     if let Some(sh) = shading
         && sh.len() == out.len()
     {
-        for (v, s) in out.iter_mut().zip(sh) {
-            *v -= s;
+        for (v, g) in out.iter_mut().zip(sh) {
+            *v /= g;
         }
     }
     Ok(out)
@@ -138,39 +141,18 @@ fn samples(f: &AnyFrame, shading: Option<&[f32]>) -> Result<Vec<f32>, MapError> 
 /// The weighted sums of a mosaic being blended.
 struct Accum {
     w: usize,
-    h: usize,
     sum: Vec<f32>,
     weight: Vec<f32>,
 }
 
 impl Accum {
     fn new(w: usize, h: usize) -> Accum {
-        Accum { w, h, sum: vec![0.0; w * h], weight: vec![0.0; w * h] }
+        Accum { w, sum: vec![0.0; w * h], weight: vec![0.0; w * h] }
     }
 
     fn clear(&mut self) {
         self.sum.fill(0.0);
         self.weight.fill(0.0);
-    }
-
-    /// The blend at mosaic pixel `(x, y)` (bilinear), where all four neighbours are covered.
-    fn sample(&self, x: f64, y: f64) -> Option<f32> {
-        if !(x >= 0.0 && y >= 0.0 && x <= (self.w - 1) as f64 && y <= (self.h - 1) as f64) {
-            return None;
-        }
-        let (x0, y0) = ((x as usize).min(self.w.saturating_sub(2)), (y as usize).min(self.h.saturating_sub(2)));
-        let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-        let mut acc = 0.0;
-        for (dx, dy, wt) in
-            [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)]
-        {
-            let k = (y0 + dy).min(self.h - 1) * self.w + (x0 + dx).min(self.w - 1);
-            if self.weight[k] <= 0.0 {
-                return None;
-            }
-            acc += wt * self.sum[k] / self.weight[k];
-        }
-        Some(acc)
     }
 }
 
@@ -291,13 +273,26 @@ impl Layout<'_, '_> {
         self.feather_px.unwrap_or(0.5 * f.width().min(f.height()) as f64).max(1e-6)
     }
 
-    /// Adds frame `k`, shifted by `c` mm, to `acc`.
-    fn splat(&self, acc: &mut Accum, k: usize, data: &[f32], c: [f64; 2]) {
+    /// Adds frame `k`, shifted by `c` mm, to `acc`; where the camera's
+    /// gain is low (the lamp's shadow) its samples are noisier and count
+    /// less (by the gain squared).
+    fn splat(&self, acc: &mut Accum, k: usize, data: &[f32], c: [f64; 2], gain: Option<&[f32]>) {
         let fp = self.footprint(k, c);
         let feather = self.feather(k);
+        let gain = gain.filter(|g| g.len() == fp.w * fp.h);
         for j in fp.j0..=fp.j1 {
             for i in fp.i0..=fp.i1 {
-                if let Some((value, wt)) = fp.sample(data, fp.at(i, j), feather) {
+                let uv = fp.at(i, j);
+                if let Some((value, wt)) = fp.sample(data, uv, feather) {
+                    let wt = match gain {
+                        Some(g) => {
+                            let (u, v) =
+                                ((uv[0].round() as usize).min(fp.w - 1), (uv[1].round() as usize).min(fp.h - 1));
+                            let gv = g[v * fp.w + u];
+                            wt * gv * gv
+                        }
+                        None => wt,
+                    };
                     let q = j * acc.w + i;
                     acc.sum[q] += wt * value;
                     acc.weight[q] += wt;
@@ -310,7 +305,7 @@ impl Layout<'_, '_> {
     fn blend(&self, acc: &mut Accum, corr: &[[f64; 2]], shade: Option<&[f32]>) -> Result<(), MapError> {
         acc.clear();
         for (k, &c) in corr.iter().enumerate() {
-            self.splat(acc, k, &samples(self.frames[k].frame, shade)?, c);
+            self.splat(acc, k, &samples(self.frames[k].frame, shade)?, c, shade);
         }
         Ok(())
     }
@@ -354,55 +349,111 @@ impl Layout<'_, '_> {
         Some(([-s.d_px[0] * self.m, -s.d_px[1] * self.m], s.psr))
     }
 
-    /// The camera's fixed shading, refined: each frame against the blend
-    /// (both with `shade` taken out), averaged per camera pixel. The scene
-    /// cancels, since every frame saw the same plate; what rides with the
-    /// camera does not.
-    fn shading(&self, acc: &Accum, corr: &[[f64; 2]], shade: &mut [f32]) -> Result<(), MapError> {
+    /// The camera's fixed shading, a gain per camera pixel: the mean of each
+    /// camera pixel over all frames, over the mean of all, where it saw the
+    /// plate and not the bead (within `bead.1` mm of the polyline `bead.0`:
+    /// the camera follows the bead, so the bead would otherwise print
+    /// itself into the gain and be flattened out of the map). Camera pixels
+    /// that only ever saw the bead take the nearest estimates along their
+    /// column and their row: lamp and lens shading is smooth across a bead.
+    fn shading(&self, bead: Option<(&[[f64; 2]], f64)>) -> Result<Vec<f32>, MapError> {
         let (w, h) = (self.frames[0].frame.width(), self.frames[0].frame.height());
         let mut sum = vec![0f64; w * h];
         let mut count = vec![0u32; w * h];
-        for (k, &c) in corr.iter().enumerate() {
-            let data = samples(self.frames[k].frame, Some(shade))?;
-            let pose = self.pose(k, c);
-            // Frame pixel → mosaic pixel is affine too.
-            let to_mosaic = |u: f64, v: f64| {
-                let q = frame_to_plate(self.cal, pose, w, h, u, v);
-                [(q[0] - self.origin_mm[0]) / self.m, (q[1] - self.origin_mm[1]) / self.m]
+        for p in self.frames {
+            let data = samples(p.frame, None)?;
+            // The bead's pieces near this frame, in frame pixels.
+            let pieces: Vec<([f64; 2], [f64; 2])> = match bead {
+                Some((line, half)) => {
+                    let reach = 0.5 * (w as f64).hypot(h as f64) * self.cal.mm_per_px + half;
+                    let to_px = |q: [f64; 2]| {
+                        let d = self.cal.workobject_to_image(q[0] - p.pose.x_mm, q[1] - p.pose.y_mm, p.pose.theta_deg);
+                        [(w as f64 - 1.0) / 2.0 + d[0], (h as f64 - 1.0) / 2.0 + d[1]]
+                    };
+                    line.windows(2)
+                        .filter(|s| {
+                            let near = |q: [f64; 2]| (q[0] - p.pose.x_mm).hypot(q[1] - p.pose.y_mm) < reach;
+                            near(s[0]) || near(s[1]) || {
+                                let len = (s[1][0] - s[0][0]).hypot(s[1][1] - s[0][1]);
+                                len > reach && near([0.5 * (s[0][0] + s[1][0]), 0.5 * (s[0][1] + s[1][1])])
+                            }
+                        })
+                        .map(|s| (to_px(s[0]), to_px(s[1])))
+                        .collect()
+                }
+                None => Vec::new(),
             };
-            let base = to_mosaic(0.0, 0.0);
-            let (eu, ev) = (to_mosaic(1.0, 0.0), to_mosaic(0.0, 1.0));
-            let (du, dv) = ([eu[0] - base[0], eu[1] - base[1]], [ev[0] - base[0], ev[1] - base[1]]);
+            let half_px = bead.map_or(0.0, |b| b.1 / self.cal.mm_per_px);
             for v in 0..h {
                 for u in 0..w {
-                    let (uf, vf) = (u as f64, v as f64);
-                    let x = base[0] + uf * du[0] + vf * dv[0];
-                    let y = base[1] + uf * du[1] + vf * dv[1];
-                    if let Some(b) = acc.sample(x, y) {
-                        sum[v * w + u] += f64::from(data[v * w + u] - b);
+                    let q = [u as f64, v as f64];
+                    let on_bead = pieces.iter().any(|&(a, b)| {
+                        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+                        let len2 = dx * dx + dy * dy;
+                        let t = if len2 > 0.0 {
+                            (((q[0] - a[0]) * dx + (q[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+                        } else {
+                            0.0
+                        };
+                        (q[0] - a[0] - t * dx).hypot(q[1] - a[1] - t * dy) < half_px
+                    });
+                    if !on_bead {
+                        sum[v * w + u] += f64::from(data[v * w + u]);
                         count[v * w + u] += 1;
                     }
                 }
             }
         }
-        let (mut total, mut n) = (0.0, 0usize);
-        for (s, (&sm, &c)) in shade.iter_mut().zip(sum.iter().zip(&count)) {
-            if c > 0 {
-                *s += (sm / f64::from(c)) as f32;
-                total += f64::from(*s);
-                n += 1;
-            }
+        // A camera pixel that saw the plate in only a few frames (the bead's
+        // band at the run's ends) is too unsure: it is filled like the band.
+        let enough = (count.iter().copied().max().unwrap_or(0) / 4).max(3);
+        let level: Vec<Option<f32>> =
+            sum.iter().zip(&count).map(|(&s, &c)| (c >= enough).then(|| (s / f64::from(c)) as f32)).collect();
+        // The nearest estimates either way along the column and the row,
+        // weighted by inverse distance: across the bead, whichever way it runs.
+        let near = |k: usize| -> Option<f32> {
+            let (u, v) = (k % w, k / w);
+            let (mut sum, mut wsum) = (0f32, 0f32);
+            let mut take = |found: Option<(usize, f32)>| {
+                if let Some((d, g)) = found {
+                    sum += g / d as f32;
+                    wsum += 1.0 / d as f32;
+                }
+            };
+            take((1..=v).find_map(|d| level[(v - d) * w + u].map(|g| (d, g))));
+            take((1..h - v).find_map(|d| level[(v + d) * w + u].map(|g| (d, g))));
+            take((1..=u).find_map(|d| level[v * w + u - d].map(|g| (d, g))));
+            take((1..w - u).find_map(|d| level[v * w + u + d].map(|g| (d, g))));
+            (wsum > 0.0).then(|| sum / wsum)
+        };
+        let filled: Vec<f32> = (0..w * h).map(|k| level[k].or_else(|| near(k)).unwrap_or(0.0)).collect();
+        // The well-lit part of the view (the 90th percentile) keeps its
+        // counts; the lamp's shadow is brought up to it.
+        let mut sorted = filled.clone();
+        sorted.sort_by(f32::total_cmp);
+        let lit = sorted.get(sorted.len() * 9 / 10).copied().unwrap_or(0.0);
+        if lit.is_nan() || lit <= 0.0 {
+            return Ok(vec![1.0; w * h]);
         }
-        // The shading has no mean: the map keeps the frames' own level.
-        let mean = if n > 0 { (total / n as f64) as f32 } else { 0.0 };
-        shade.iter_mut().for_each(|s| *s -= mean);
-        Ok(())
+        Ok(filled.iter().map(|&g| (g / lit).max(0.05)).collect())
     }
 }
 
 impl Mosaic {
     /// Stitches `frames` with `cal`.
     pub fn build(frames: &[PlacedFrame<'_>], cal: &Calibration, cfg: &MosaicConfig) -> Result<Mosaic, MapError> {
+        Self::build_along(frames, cal, cfg, None)
+    }
+
+    /// Stitches `frames` with `cal`, with the bead known to run along the
+    /// polyline `bead.0` (plate mm) with half width `bead.1` (mm): the
+    /// camera's shading is estimated from the plate beside it.
+    pub fn build_along(
+        frames: &[PlacedFrame<'_>],
+        cal: &Calibration,
+        cfg: &MosaicConfig,
+        bead: Option<(&[[f64; 2]], f64)>,
+    ) -> Result<Mosaic, MapError> {
         cal.validate().map_err(|e| MapError::Input(e.to_string()))?;
         let m = cfg.mm_per_px.unwrap_or(cal.mm_per_px);
         if !(m.is_finite() && m > 0.0) {
@@ -460,11 +511,8 @@ impl Mosaic {
         let mut placement = vec![Placement { correction_mm: [0.0; 2], registered: false, psr: 0.0 }; n];
         let (w0, h0) = (frames[0].frame.width(), frames[0].frame.height());
         let one_size = frames.iter().all(|p| p.frame.width() == w0 && p.frame.height() == h0);
-        let mut shade = (cfg.flat_field && n >= 3 && one_size).then(|| vec![0f32; w0 * h0]);
-        if let Some(sh) = shade.as_mut() {
-            layout.blend(&mut acc, &corr, None)?;
-            layout.shading(&acc, &corr, sh)?;
-        }
+        let shade = if cfg.flat_field && n >= 3 && one_size { Some(layout.shading(bead)?) } else { None };
+
         if cfg.register && n >= 2 {
             // Each frame against the blend of those before it. The blend
             // hangs on frame 0's pose, error and all; the mean correction of
@@ -487,7 +535,7 @@ impl Mosaic {
                     sum = [sum[0] + corr[k][0], sum[1] + corr[k][1]];
                     count += 1.0;
                 }
-                layout.splat(&mut acc, k, &data, corr[k]);
+                layout.splat(&mut acc, k, &data, corr[k], shade.as_deref());
             }
             // Hung on the mean of the registered poses instead of frame 0's.
             let mc = [sum[0] / count, sum[1] / count];
@@ -498,10 +546,7 @@ impl Mosaic {
                 p.correction_mm = corr[k];
             }
         }
-        if let Some(sh) = shade.as_mut() {
-            layout.blend(&mut acc, &corr, Some(sh))?;
-            layout.shading(&acc, &corr, sh)?;
-        }
+
         layout.blend(&mut acc, &corr, shade.as_deref())?;
         let mut image = Frame::<u16>::filled(mw, mh, 0);
         let mut covered = Frame::<u8>::filled(mw, mh, 0);
@@ -511,12 +556,31 @@ impl Mosaic {
                 covered.as_mut_slice()[k] = 1;
             }
         }
-        Ok(Mosaic { image, covered, mm_per_px: m, origin_mm, frames: n, placement })
+        let footprints_mm = (0..n)
+            .map(|k| {
+                let (w, h, pose) =
+                    (frames[k].frame.width() as f64, frames[k].frame.height() as f64, layout.pose(k, corr[k]));
+                let (fw, fh) = (frames[k].frame.width(), frames[k].frame.height());
+                [(-0.5, -0.5), (w - 0.5, -0.5), (w - 0.5, h - 0.5), (-0.5, h - 0.5)]
+                    .map(|(u, v)| frame_to_plate(cal, pose, fw, fh, u, v))
+            })
+            .collect();
+        Ok(Mosaic { image, covered, mm_per_px: m, origin_mm, frames: n, placement, footprints_mm })
     }
 
     /// The plate point (workobject mm) of mosaic pixel `(i, j)`.
     pub fn to_plate(&self, px: [f64; 2]) -> [f64; 2] {
         [self.origin_mm[0] + px[0] * self.mm_per_px, self.origin_mm[1] + px[1] * self.mm_per_px]
+    }
+
+    /// The frames (indices in the order given) whose footprint holds `p_mm`.
+    pub fn frames_showing(&self, p_mm: [f64; 2]) -> Vec<usize> {
+        let inside = |q: &[[f64; 2]; 4]| {
+            let cross = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]) * (p_mm[1] - a[1]) - (b[1] - a[1]) * (p_mm[0] - a[0]);
+            let c: Vec<f64> = (0..4).map(|k| cross(q[k], q[(k + 1) % 4])).collect();
+            c.iter().all(|&v| v >= 0.0) || c.iter().all(|&v| v <= 0.0)
+        };
+        self.footprints_mm.iter().enumerate().filter(|(_, q)| inside(q)).map(|(k, _)| k).collect()
     }
 
     /// The mosaic pixel of plate point `p_mm`.
@@ -656,6 +720,67 @@ mod tests {
             assert!(p.registered && p.correction_mm[0].hypot(p.correction_mm[1]) < 0.02, "{p:?}");
         }
         assert!(m.sample([10.0, 5.0]).is_some() && m.sample([0.0, 40.0]).is_none());
+    }
+
+    #[test]
+    fn the_cameras_shading_comes_out_and_the_bead_stays() {
+        let cal = Calibration::with_scale(0.1);
+        // A plate that varies along the travel and in fine texture (a stripe
+        // constant along the travel would look like the camera's own
+        // shading: no moving camera tells them apart), and a bead along
+        // y = 20 mm, 3 mm wide, 2000 counts over the plate.
+        let scene = |x: f64, y: f64| {
+            8000.0
+                + 600.0 * (x / 7.0).sin()
+                + 200.0 * (x / 1.7 + y / 1.3).sin()
+                + if (y - 20.0).abs() < 1.5 { 2000.0 } else { 0.0 }
+        };
+        let (w, h) = (160usize, 120usize);
+        // The lamp's shadow on the left quarter of every frame: half the light.
+        let gain = |u: usize| if u < 40 { 0.5 } else { 1.0 };
+        let poses: Vec<Pose> = (0..40).map(|k| Pose::new(10.0 + 2.5 * k as f64, 20.0, 0.0)).collect();
+        let frames: Vec<AnyFrame> = poses
+            .iter()
+            .map(|&pose| {
+                let data = (0..w * h)
+                    .map(|k| {
+                        let q = frame_to_plate(&cal, pose, w, h, (k % w) as f64, (k / w) as f64);
+                        (gain(k % w) * scene(q[0], q[1])).round() as u16
+                    })
+                    .collect();
+                AnyFrame::U16(Frame::from_vec(w, h, data).unwrap())
+            })
+            .collect();
+        let placed: Vec<PlacedFrame> =
+            frames.iter().zip(&poses).map(|(frame, &pose)| PlacedFrame { frame, pose }).collect();
+        let axis: Vec<[f64; 2]> = poses.iter().map(|p| [p.x_mm, 20.0]).collect();
+        let cfg = MosaicConfig { register: false, ..Default::default() };
+        let worst = |m: &Mosaic| {
+            // Relative error of the map against the scene, inside the covered stretch.
+            let (mut e, mut bead, mut n) = (0.0f64, 0.0, 0.0);
+            for x in (200..1000).step_by(4) {
+                for y in (150..250).step_by(4) {
+                    let (xm, ym) = (x as f64 * 0.1, y as f64 * 0.1);
+                    if ((ym - 20.0).abs() - 1.5).abs() < 0.25 {
+                        continue; // the bead's hard edge: interpolation, not shading
+                    }
+                    let v = m.sample([xm, ym]).unwrap();
+                    e = e.max((v / scene(xm, ym) - 1.0).abs());
+                }
+                let xm = x as f64 * 0.1;
+                bead += (m.sample([xm, 20.0]).unwrap() - m.sample([xm, 24.0]).unwrap())
+                    / (scene(xm, 20.0) - scene(xm, 24.0));
+                n += 1.0;
+            }
+            (e, bead / n)
+        };
+        let raw = Mosaic::build(&placed, &cal, &MosaicConfig { flat_field: false, ..cfg.clone() }).unwrap();
+        let flat = Mosaic::build_along(&placed, &cal, &cfg, Some((&axis, 3.0))).unwrap();
+        let (e_raw, _) = worst(&raw);
+        let (e_flat, bead) = worst(&flat);
+        assert!(e_raw > 0.15, "the shadow shows in the raw map: {e_raw}");
+        assert!(e_flat < 0.03, "flat-fielded map off by {e_flat}");
+        assert!((bead - 1.0).abs() < 0.05, "bead contrast {bead} of the true");
     }
 
     #[test]
