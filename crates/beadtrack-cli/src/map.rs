@@ -88,6 +88,31 @@ pub struct MapArgs {
     /// Print the map's summary as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Print nothing (the map of `track --map`).
+    #[arg(skip)]
+    quiet: bool,
+}
+
+impl MapArgs {
+    /// The defaults for `dir`, printing nothing: `track --map`.
+    pub fn quiet_defaults(dir: &Path) -> MapArgs {
+        MapArgs {
+            dir: dir.to_path_buf(),
+            out: None,
+            mm_per_px: None,
+            max_pixels: MosaicConfig::default().max_pixels,
+            no_flat_field: false,
+            no_register: false,
+            max_shift_mm: MosaicConfig::default().max_shift_mm,
+            step_mm: 1.0,
+            width_mm: None,
+            width_tol_mm: None,
+            min_gap_mm: ScreenConfig::default().min_gap_mm,
+            truth: None,
+            json: false,
+            quiet: true,
+        }
+    }
 }
 
 /// A logged frame that is left out of the map, and why.
@@ -228,7 +253,13 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
         &out,
         &views,
         &Extras { left_out: &left_out, mapped: &mapped, bands, gcfg: &gcfg, scfg: &scfg, truth: truth.as_ref() },
-        a.json,
+        if a.quiet {
+            Print::Nothing
+        } else if a.json {
+            Print::Json
+        } else {
+            Print::Text
+        },
     )?;
     Ok(ExitCode::SUCCESS)
 }
@@ -242,14 +273,16 @@ fn pose_jumps(lines: &[(beadtrack_track::run::Step, Value)], cal: &beadtrack_tra
     steps.sort_by(f64::total_cmp);
     let typical = steps.get(steps.len() / 2).copied().unwrap_or(0.0);
     let short_side = lines.first().map_or(0.0, |(s, _)| s.width.min(s.height) as f64 * cal.mm_per_px);
-    // Off by more than a quarter of the view and 4 typical steps.
-    let jump = (0.25 * short_side).max(4.0 * typical).max(1.0);
+    // Off by more than a quarter of the view and two typical steps, while
+    // the neighbours are no further apart than three.
+    let jump = (0.25 * short_side).max(2.0 * typical).max(1.0);
+    let apart = 3.0 * typical + 1.0;
     let mut out = Vec::new();
     for k in 1..p.len().saturating_sub(1) {
         let (a, b, c) = (p[k - 1], p[k], p[k + 1]);
         let mid = [0.5 * (a[0] + c[0]), 0.5 * (a[1] + c[1])];
         let off = (b[0] - mid[0]).hypot(b[1] - mid[1]);
-        if off > jump && (c[0] - a[0]).hypot(c[1] - a[1]) < jump {
+        if off > jump && (c[0] - a[0]).hypot(c[1] - a[1]) < apart {
             out.push(LeftOut {
                 index: lines[k].0.index,
                 why: format!("its pose jumps {off:.1} mm off those of the frames either side"),
@@ -358,6 +391,31 @@ fn simulated_truth(
                 .push(json!({ "bead": b, "at_mm": g[0], "length_mm": g[1] - g[0], "mapped": mapped, "found": found }));
         }
     }
+    // Between two beads the map runs across (thesis sequence 4: collinear
+    // beads with a gap): a gap too, from one's end to the next one's start.
+    for b in 0..sim.paths().len().saturating_sub(1) {
+        let (end, start) = (sim.paths()[b].point_at(sim.paths()[b].length_mm()), sim.paths()[b + 1].point_at(0.0));
+        let len = (start[0] - end[0]).hypot(start[1] - end[1]);
+        if len > 30.0 {
+            continue; // another weld, not a gap in this one
+        }
+        let on_course = |p: [f64; 2]| geometry.centreline_mm().iter().any(|c| (c[0] - p[0]).hypot(c[1] - p[1]) < 3.0);
+        let mapped = on_course(end) && on_course(start);
+        let seg_dist = |p: [f64; 2]| {
+            let (dx, dy) = (start[0] - end[0], start[1] - end[1]);
+            let t = (((p[0] - end[0]) * dx + (p[1] - end[1]) * dy) / (dx * dx + dy * dy).max(1e-12)).clamp(0.0, 1.0);
+            (p[0] - end[0] - t * dx).hypot(p[1] - end[1] - t * dy)
+        };
+        let mut found = false;
+        for (i, f) in gap_flags.iter().enumerate() {
+            let mid = [0.5 * (f.from_mm[0] + f.to_mm[0]), 0.5 * (f.from_mm[1] + f.to_mm[1])];
+            if seg_dist(mid) < 2.0 {
+                found = true;
+                matched_flags[i] = true;
+            }
+        }
+        placed.push(json!({ "between_beads": [b, b + 1], "length_mm": len, "mapped": mapped, "found": found }));
+    }
     let target: Vec<&Value> =
         placed.iter().filter(|g| g["mapped"] == true && g["length_mm"].as_f64().unwrap_or(0.0) >= 3.0 - 1e-9).collect();
     let recall =
@@ -374,6 +432,8 @@ fn simulated_truth(
         "centreline_max_mm": finite(c_max),
         "width_rms_mm": finite(w_rms),
         "width_max_mm": finite(w_max),
+        "centreline_mean_mm": finite(centre.iter().sum::<f64>() / centre.len().max(1) as f64),
+        "width_mean_error_mm": finite(width.iter().sum::<f64>() / width.len().max(1) as f64),
         "registration": {
             "frames": resid.len(),
             "logged_pose_rms_mm": finite(log_rms),
@@ -595,7 +655,15 @@ fn write_atomic_png(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Res
     std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn write_outputs(out: &Path, v: &Views<'_>, x: &Extras<'_>, json: bool) -> Result<()> {
+/// What `beadtrack map` prints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Print {
+    Text,
+    Json,
+    Nothing,
+}
+
+fn write_outputs(out: &Path, v: &Views<'_>, x: &Extras<'_>, print: Print) -> Result<()> {
     let (mosaic, geometry) = (v.mosaic, v.geometry);
     let found = geometry.stations.iter().filter(|s| s.centre_mm.is_some()).count();
     let mut csv =
@@ -676,9 +744,13 @@ fn write_outputs(out: &Path, v: &Views<'_>, x: &Extras<'_>, json: bool) -> Resul
         "profile": "profile.svg",
     });
     write_run_file(&out.join("mosaic.json"), serde_json::to_string_pretty(&info)?)?;
-    if json {
-        println!("{info}");
-        return Ok(());
+    match print {
+        Print::Json => {
+            println!("{info}");
+            return Ok(());
+        }
+        Print::Nothing => return Ok(()),
+        Print::Text => {}
     }
     println!(
         "map of {} frames ({registered} registered on the overlaps): {w} x {h} px at {} mm/px ({:.1} x {:.1} mm) in {}",

@@ -500,6 +500,8 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
     }
     timing_section(&mut page, &median_times(&samples), &format!("{} of the run's frames", samples.len()))?;
 
+    map_section(&mut page, &dir.join("map"))?;
+
     page.h2("notes", "Notes: rejections, holds, link events and the stop");
     let mut notes: Vec<Vec<String>> = Vec::new();
     if let Some(n) = &cut_note {
@@ -557,6 +559,80 @@ fn run_report(dir: &Path, strip: usize) -> Result<String> {
         page.s.push_str("</details>\n");
     }
     Ok(page.finish())
+}
+
+/// The bead map (`beadtrack map`, issue #12), when the run has one.
+fn map_section(page: &mut Page, map: &Path) -> Result<()> {
+    let bead = read_json(&map.join("bead.json"));
+    let mosaic = read_json(&map.join("mosaic.json"));
+    if bead.is_null() || mosaic.is_null() {
+        return Ok(());
+    }
+    page.h2("map", "Bead map");
+    let f = |v: &Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.1}"));
+    page.p(&format!(
+        "{} frames stitched into a {} x {} mm map at {} mm/px ({} registered on their overlaps); the bead found at {} of {} \
+         stations, {} mm long. `beadtrack map` wrote it (map/ in the run directory). The flags are a geometry screen, not \
+         a defect classification: they say where an inspector should look.",
+        mosaic["frames"],
+        f(&mosaic["extent_mm"][0]),
+        f(&mosaic["extent_mm"][1]),
+        mosaic["mm_per_px"],
+        mosaic["frames_registered"],
+        bead["stations_with_bead"],
+        bead["stations"],
+        f(&bead["length_mm"]),
+    ));
+    if let Ok(img) = image::open(map.join("map.png")) {
+        let mut img = img.to_rgb8();
+        if img.width() > 1200 {
+            let h = (f64::from(img.height()) * 1200.0 / f64::from(img.width())).round().max(1.0) as u32;
+            img = image::imageops::resize(&img, 1200, h, image::imageops::FilterType::Triangle);
+        }
+        page.figure(
+            "the bead map",
+            &png_data_uri(&img)?,
+            "The map: frames (dashed blue) and the camera path (blue), the measured centreline (green), flags (boxes, numbered as below).",
+        );
+    }
+    if let Ok(svg) = std::fs::read_to_string(map.join("profile.svg")) {
+        page.svg(&svg);
+    }
+    let rows: Vec<Vec<String>> = bead["flags"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .enumerate()
+                .map(|(i, fl)| {
+                    vec![
+                        (i + 1).to_string(),
+                        format!("l:{}", fl["kind"].as_str().unwrap_or("?")),
+                        format!("{}..{}", f(&fl["from_s_mm"]), f(&fl["to_s_mm"])),
+                        format!("({}, {})", f(&fl["from_mm"][0]), f(&fl["from_mm"][1])),
+                        format!("l:{}", fl["reason"].as_str().unwrap_or("")),
+                        format!("l:{}", compact(&fl["frames"])),
+                    ]
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    if rows.is_empty() {
+        page.p("No flags: no gap, the width inside its band, the contrast steady.");
+    } else {
+        page.table("flags", &["flag", "l:kind", "along (mm)", "at (mm)", "l:why", "l:frames"], &rows);
+    }
+    let t = &bead["truth"];
+    if !t.is_null() {
+        let g = |v: &Value| v.as_f64().map_or("-".to_string(), |x| format!("{x:.3}"));
+        page.p(&format!(
+            "Against the {}: centreline {} mm RMS, width {} mm RMS; frames placed {} mm RMS from their true poses.",
+            t["source"].as_str().unwrap_or("truth"),
+            g(&t["centreline_rms_mm"]),
+            g(&t["width_rms_mm"]),
+            g(&t["registration"]["placed_rms_mm"]),
+        ));
+    }
+    Ok(())
 }
 
 /// A stop reason in words (`StopReason`'s Display), or its name and JSON.

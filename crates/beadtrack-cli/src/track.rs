@@ -451,6 +451,10 @@ pub struct TrackArgs {
     /// Write the run's HTML report (report.html in the run directory) at the end.
     #[arg(long)]
     report: bool,
+    /// Also make the run's bead map (`beadtrack map`: map/ in the run
+    /// directory) at the end, before the report, which then shows it.
+    #[arg(long)]
+    map: bool,
     /// Inject faults into the loop, e.g. `drop=0.2,stale=0.1,late_frames=2`:
     /// drop, duplicate, stale (probabilities per frame), late_frames,
     /// move_error (fraction of the move), move_error_mm, refuse_move (its
@@ -639,6 +643,9 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
             overlay: a.overlay.clone(),
         };
         let (code, dir) = crate::plate::run(&plate, a.tracker, &cfg, a.out.clone(), a.json)?;
+        if a.map {
+            write_map(&dir, a.json)?;
+        }
         if a.report {
             write_report(&dir, a.json)?;
         }
@@ -892,6 +899,9 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         );
         println!("run directory: {}", dir.display());
     }
+    if a.map {
+        write_map(&dir, a.json)?;
+    }
     if a.report {
         write_report(&dir, a.json)?;
     }
@@ -906,6 +916,17 @@ pub fn track(a: TrackArgs) -> Result<ExitCode> {
         return Err(e);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Makes the bead map of a run directory and says where.
+fn write_map(dir: &Path, json: bool) -> Result<()> {
+    crate::map::run(crate::map::MapArgs::quiet_defaults(dir))?;
+    if json {
+        tracing::info!("bead map: {}", dir.join("map").display());
+    } else {
+        println!("bead map: {} (map.png, bead.csv)", dir.join("map").display());
+    }
+    Ok(())
 }
 
 /// Writes the HTML report of a run or eval directory and says where.

@@ -1,6 +1,10 @@
-//! `beadtrack map` on a tracked run: the mosaic in mm with its sidecar, and
-//! the bead's profile along its length; a missing frame is left out and
-//! said; a capture (no poses) and a map over the memory bound are refused.
+//! `beadtrack map` on a tracked run: the mosaic in mm with its sidecar, the
+//! bead's profile along its length, the screen's flags, the pictures; gaps
+//! placed in a plate are found, a clean bead gets no flag, registration
+//! undoes a robot's pose errors; a `--plate-image` run is measured against
+//! its truth axis; a missing frame, a pose glitch and a single frame are
+//! mapped as far as they go and said; a capture (no poses) and a map over
+//! the memory bound are refused.
 #![allow(clippy::unwrap_used, clippy::panic)] // tests
 
 use std::path::PathBuf;
@@ -30,7 +34,12 @@ fn a_tracked_run_maps_to_a_mosaic_and_a_bead_profile() {
     assert!(out.status.success(), "{}", err(&out));
     let info: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(info["mm_per_px"], 0.1);
-    assert_eq!(info["frames_missing"].as_array().unwrap().len(), 0);
+    assert_eq!(info["frames_left_out"].as_array().unwrap().len(), 0);
+    // A clean bead: no flag.
+    assert_eq!(info["flags"], 0, "{info}");
+    for f in ["map.png", "profile.svg", "mosaic.png"] {
+        assert!(run.join("map").join(f).is_file(), "{f}");
+    }
     // seq1a's bead runs 266 mm along x: the map spans it, a camera's height across.
     let ext = info["extent_mm"].as_array().unwrap();
     assert!(ext[0].as_f64().unwrap() > 266.0 && ext[1].as_f64().unwrap() < 120.0, "{info}");
@@ -49,15 +58,52 @@ fn a_tracked_run_maps_to_a_mosaic_and_a_bead_profile() {
     assert!(t["width_rms_mm"].as_f64().unwrap() < 0.3, "{t}");
     let csv = std::fs::read_to_string(run.join("map/bead.csv")).unwrap();
     assert_eq!(csv.lines().count() as u64, n + 1);
-    assert!(csv.starts_with("s_mm,guide_x_mm,guide_y_mm,centre_x_mm,centre_y_mm,width_mm,deviation_mm,contrast"));
+    assert!(
+        csv.starts_with("s_mm,guide_x_mm,guide_y_mm,centre_x_mm,centre_y_mm,width_mm,deviation_mm,contrast,covered")
+    );
+    // The report shows the map.
+    assert!(beadtrack(&["report", r]).status.success());
+    let html = std::fs::read_to_string(run.join("report.html")).unwrap();
+    assert!(html.contains("Bead map") && html.contains("No flags"), "no map section in the report");
 
     // A frame gone from the run: mapped without it, and said.
     std::fs::remove_file(run.join("frames/frame_00003.png")).unwrap();
     let out = beadtrack(&["map", "--json", "--out", tmp.path().join("m2").to_str().unwrap(), r]);
     assert!(out.status.success(), "{}", err(&out));
     let info: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(info["frames_missing"], serde_json::json!([3]));
+    assert_eq!(info["frames_left_out"][0]["frame"], 3, "{info}");
+    assert!(info["frames_left_out"][0]["why"].as_str().unwrap().contains("unreadable"), "{info}");
     assert!(err(&out).contains("frame 3"), "{}", err(&out));
+
+    // A pose glitch: frame 10 logged 25 mm off its course. Left out, and said.
+    let log = std::fs::read_to_string(run.join("log.jsonl")).unwrap();
+    let glitched: Vec<String> = log
+        .lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            if v["step"]["index"] == 10 {
+                let y = v["step"]["pose"]["y_mm"].as_f64().unwrap();
+                v["step"]["pose"]["y_mm"] = serde_json::json!(y + 25.0);
+            }
+            v.to_string()
+        })
+        .collect();
+    std::fs::write(run.join("log.jsonl"), glitched.join("\n") + "\n").unwrap();
+    let out = beadtrack(&["map", "--json", "--out", tmp.path().join("m4").to_str().unwrap(), r]);
+    assert!(out.status.success(), "{}", err(&out));
+    let info: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let left: Vec<&Value> = info["frames_left_out"].as_array().unwrap().iter().collect();
+    assert!(left.iter().any(|l| l["frame"] == 10 && l["why"].as_str().unwrap().contains("jumps")), "{info}");
+    assert_eq!(info["flags"], 0, "the glitch left no mark: {info}");
+
+    // A single frame: a map of it, the bead across it.
+    let first = log.lines().next().unwrap();
+    std::fs::write(run.join("log.jsonl"), format!("{first}\n")).unwrap();
+    let out = beadtrack(&["map", "--json", "--out", tmp.path().join("m5").to_str().unwrap(), r]);
+    assert!(out.status.success(), "{}", err(&out));
+    let info: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(info["frames"], 1, "{info}");
+    assert!(info["bead_found"].as_u64().unwrap() >= 20, "a 32 mm frame shows 20 mm of bead at least: {info}");
 
     // Over the memory bound: refused with the size it would need.
     let out = beadtrack(&["map", "--max-pixels", "1000", "--out", tmp.path().join("m3").to_str().unwrap(), r]);
@@ -74,4 +120,93 @@ fn a_capture_has_no_poses_to_map() {
     let out = beadtrack(&["map", c]);
     assert_eq!(out.status.code(), Some(1));
     assert!(err(&out).contains("no poses"), "{}", err(&out));
+}
+
+#[test]
+fn placed_gaps_are_found_and_registration_undoes_pose_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("gaps");
+    let r = run.to_str().unwrap();
+    // `track --map` makes the map at the end of the run.
+    let out = beadtrack(&["track", "-q", "--scenario-file", "scenarios/map/gaps.toml", "--out", r, "--map"]);
+    assert!(out.status.success(), "{}", err(&out));
+    let bead: Value = serde_json::from_str(&std::fs::read_to_string(run.join("map/bead.json")).unwrap()).unwrap();
+    let g = &bead["truth"]["gaps"];
+    assert_eq!(g["recall_3mm"], 1.0, "{g}");
+    assert_eq!(g["precision"], 1.0, "{g}");
+    let flags = bead["flags"].as_array().unwrap();
+    assert!(flags.iter().all(|f| f["kind"] == "gap" && !f["frames"].as_array().unwrap().is_empty()), "{flags:?}");
+    // 3, 5, 8 and 4 mm, each within a station step.
+    let mut lengths: Vec<f64> = flags.iter().map(|f| f["length_mm"].as_f64().unwrap()).filter(|&l| l >= 3.0).collect();
+    lengths.sort_by(f64::total_cmp);
+    assert_eq!(lengths.len(), 4, "{flags:?}");
+    for (got, want) in lengths.iter().zip([3.0, 4.0, 5.0, 8.0]) {
+        assert!((got - want).abs() <= 1.0, "{got} for {want}");
+    }
+
+    let run = tmp.path().join("noise");
+    let r = run.to_str().unwrap();
+    assert!(
+        beadtrack(&["track", "-q", "--scenario-file", "scenarios/map/pose-noise.toml", "--out", r]).status.success()
+    );
+    let on: Value = serde_json::from_slice(&beadtrack(&["map", "--json", r]).stdout).unwrap();
+    let off: Value = serde_json::from_slice(
+        &beadtrack(&["map", "--json", "--no-register", "--out", tmp.path().join("off").to_str().unwrap(), r]).stdout,
+    )
+    .unwrap();
+    let placed = |v: &Value| v["truth"]["registration"]["placed_rms_mm"].as_f64().unwrap();
+    let logged = on["truth"]["registration"]["logged_pose_rms_mm"].as_f64().unwrap();
+    assert!(logged > 0.3, "{on}");
+    assert!((placed(&off) - logged).abs() < 1e-9, "unregistered frames sit at their logged poses");
+    assert!(placed(&on) < 0.3 * logged, "registered {} of logged {logged}", placed(&on));
+    assert!(on["truth"]["centreline_rms_mm"].as_f64().unwrap() < off["truth"]["centreline_rms_mm"].as_f64().unwrap());
+}
+
+#[test]
+fn a_plate_image_run_is_measured_against_its_truth_axis() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A 100 x 50 mm plate drawn at 0.1 mm/px, a straight bead from (10, 20) to (90, 30) mm.
+    let sc = tmp.path().join("plate.toml");
+    std::fs::write(
+        &sc,
+        "name = \"p\"\ndescription = \"d\"\n[plate]\nwidth_mm = 100.0\nheight_mm = 50.0\n\
+         [[beads]]\npath = { kind = \"line\", from = [10.0, 20.0], to = [90.0, 30.0] }\nwidth_mm = 3.0\n\
+         [lighting]\nlamp_fraction = 0.0\n[camera]\nwidth_px = 1000\nheight_px = 500\n[start]\nx_mm = 50.0\ny_mm = 25.0\n",
+    )
+    .unwrap();
+    let img = tmp.path().join("plate.png");
+    assert!(
+        beadtrack(&["render", "--scenario-file", sc.to_str().unwrap(), "-o", img.to_str().unwrap()]).status.success()
+    );
+    let truth = tmp.path().join("axis.csv");
+    std::fs::write(&truth, "x_px,y_px\n99.5,199.5\n899.5,299.5\n").unwrap();
+    let dir = tmp.path().join("run");
+    let heading = (10f64).atan2(80.0).to_degrees().to_string();
+    let out = beadtrack(&[
+        "track",
+        "--plate-image",
+        img.to_str().unwrap(),
+        "--mm-per-px",
+        "0.1",
+        "--start",
+        "12,20.5",
+        "--heading",
+        &heading,
+        "--truth",
+        truth.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(out.status.success(), "{}", err(&out));
+    let info: Value = serde_json::from_slice(&beadtrack(&["map", "--json", dir.to_str().unwrap()]).stdout).unwrap();
+    let t = &info["truth"];
+    assert!(t["source"].as_str().unwrap().contains("truth.csv"), "{t}");
+    assert!(t["stations"].as_u64().unwrap() > 60, "{t}");
+    assert!(t["centreline_rms_mm"].as_f64().unwrap() < 0.1, "{t}");
+    // --truth in a run that is not a plate-image run: refused, with why.
+    let sim = tmp.path().join("sim");
+    assert!(beadtrack(&["track", "-q", "--out", sim.to_str().unwrap()]).status.success());
+    let out = beadtrack(&["map", "--truth", truth.to_str().unwrap(), sim.to_str().unwrap()]);
+    assert!(out.status.success(), "a simulated run is measured against its own plate: {}", err(&out));
 }

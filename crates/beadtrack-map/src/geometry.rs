@@ -98,29 +98,54 @@ fn resample(guide: &[[f64; 2]], step: f64) -> Vec<(f64, [f64; 2], [f64; 2])> {
 }
 
 /// Measures the bead on `mosaic` along `guide` (plate mm): once along the
-/// guide, then again along the centreline found, smoothed over 5 stations,
-/// so that the profiles cross the bead square to it where it curves
-/// between the guide's vertices.
+/// guide, then again along the centreline found, its median over 5
+/// stations, so that the profiles cross the bead square to it where it
+/// curves between the guide's vertices. The second pass knows the bead's
+/// width (the first pass's median): it takes the ridge nearest the
+/// centreline and looks for each edge only within 0.25 to 0.8 widths of
+/// the centre, so that spatter beside the bead is not taken for its edge.
 pub fn measure(mosaic: &Mosaic, guide: &[[f64; 2]], cfg: &GeometryConfig) -> BeadGeometry {
-    let first = measure_along(mosaic, guide, cfg);
+    let first = measure_along(mosaic, guide, cfg, None);
     let centres = first.centreline_mm();
     if centres.len() < 5 {
         return first;
     }
-    let smooth: Vec<[f64; 2]> = (0..centres.len())
-        .map(|k| {
-            // The ends stay where they were found, so that the bead keeps its length.
-            if k < 2 || k + 2 >= centres.len() {
-                return centres[k];
-            }
-            let w = &centres[k - 2..k + 3];
-            [w.iter().map(|p| p[0]).sum::<f64>() / 5.0, w.iter().map(|p| p[1]).sum::<f64>() / 5.0]
-        })
-        .collect();
-    measure_along(mosaic, &smooth, cfg)
+    // Each centre's offset from the chord of its neighbours two stations
+    // away: the median over 5 stations drops a centre pulled off by
+    // spatter, the mean over 5 then smooths.
+    let robust: Vec<[f64; 2]> = window5(&centres, |w, k| {
+        let mut v: Vec<(f64, [f64; 2])> = w.iter().map(|p| (p[0] + p[1], *p)).collect();
+        // Along a line, the middle point of 5 by their lateral offset from the chord.
+        let (a, b) = (w[0], w[4]);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len = dx.hypot(dy).max(1e-9);
+        for (key, p) in &mut v {
+            *key = ((p[0] - a[0]) * -dy + (p[1] - a[1]) * dx) / len;
+        }
+        v.sort_by(|x, y| x.0.total_cmp(&y.0));
+        // The median's lateral offset, at the middle station's place along.
+        let lateral = v[2].0 - ((w[k][0] - a[0]) * -dy + (w[k][1] - a[1]) * dx) / len;
+        [w[k][0] - lateral * dy / len, w[k][1] + lateral * dx / len]
+    });
+    let smooth: Vec<[f64; 2]> =
+        window5(&robust, |w, _| [w.iter().map(|p| p[0]).sum::<f64>() / 5.0, w.iter().map(|p| p[1]).sum::<f64>() / 5.0]);
+    let mut widths: Vec<f64> = first.stations.iter().filter_map(|s| s.width_mm).collect();
+    widths.sort_by(f64::total_cmp);
+    measure_along(mosaic, &smooth, cfg, widths.get(widths.len() / 2).copied())
 }
 
-fn measure_along(mosaic: &Mosaic, guide: &[[f64; 2]], cfg: &GeometryConfig) -> BeadGeometry {
+/// `f` over each point's window of 5 (and the point's index in it); the
+/// two points at either end stay where they are, so the line keeps its length.
+fn window5(pts: &[[f64; 2]], f: impl Fn(&[[f64; 2]], usize) -> [f64; 2]) -> Vec<[f64; 2]> {
+    (0..pts.len()).map(|k| if k < 2 || k + 2 >= pts.len() { pts[k] } else { f(&pts[k - 2..k + 3], 2) }).collect()
+}
+
+fn measure_along(
+    mosaic: &Mosaic,
+    guide: &[[f64; 2]],
+    cfg: &GeometryConfig,
+    known_width_mm: Option<f64>,
+) -> BeadGeometry {
     let step = if cfg.step_mm.is_finite() && cfg.step_mm > 0.0 { cfg.step_mm } else { 1.0 };
     let m = mosaic.mm_per_px;
     let n = ((cfg.half_span_mm.max(m) / m).round() as usize).min(100_000);
@@ -137,21 +162,33 @@ fn measure_along(mosaic: &Mosaic, guide: &[[f64; 2]], cfg: &GeometryConfig) -> B
             mosaic.sample([g[0] + d * normal[0], g[1] + d * normal[1]]).map_or(f32::NAN, |v| v as f32)
         }));
         features_into(&profile, width_samples, cfg.min_contrast, &mut scratch, &mut found);
-        // The strongest ridge, the nearer the guide on a tie.
-        let best = found
-            .iter()
-            .filter(|f| f.kind == FeatureKind::Ridge)
-            .max_by(|a, b| {
-                a.contrast
-                    .total_cmp(&b.contrast)
-                    .then((b.position - n as f64).abs().total_cmp(&(a.position - n as f64).abs()))
-            })
-            .copied();
+        // The strongest ridge, the nearer the guide on a tie; knowing the
+        // width, the strongest within half a width of the guide.
+        let ridges = found.iter().filter(|f| f.kind == FeatureKind::Ridge);
+        let best = match known_width_mm {
+            Some(w) => ridges
+                .filter(|f| (f.position - n as f64).abs() * m <= 0.5 * w)
+                .max_by(|a, b| a.contrast.total_cmp(&b.contrast))
+                .copied(),
+            None => ridges
+                .max_by(|a, b| {
+                    a.contrast
+                        .total_cmp(&b.contrast)
+                        .then((b.position - n as f64).abs().total_cmp(&(a.position - n as f64).abs()))
+                })
+                .copied(),
+        };
         let covered = profile[n].is_finite();
         let mut st =
             Station { s_mm, guide_mm: g, centre_mm: None, width_mm: None, contrast: None, deviation_mm: None, covered };
         if let Some(f) = best
-            && let Some((left, right)) = edges(&profile, f.position, f.width.max(width_samples))
+            && let Some((left, right)) = match known_width_mm {
+                Some(w) => edges(&profile, f.position, (0.3 * w / m, 0.7 * w / m)),
+                None => {
+                    let width = f.width.max(width_samples);
+                    edges(&profile, f.position, (0.0, 1.5 * width))
+                }
+            }
         {
             let d = (0.5 * (left + right) - n as f64) * m;
             st.centre_mm = Some([g[0] + d * normal[0], g[1] + d * normal[1]]);
@@ -170,13 +207,13 @@ fn measure_along(mosaic: &Mosaic, guide: &[[f64; 2]], cfg: &GeometryConfig) -> B
     BeadGeometry { reference, start_mm: centres.first().copied(), end_mm: centres.last().copied(), stations }
 }
 
-/// The bead's edges either side of a ridge at `centre`, `width` samples
-/// wide: the steepest rise before it and the steepest fall after it (the
-/// profile's slope over ±2 samples, refined by a parabola through the
-/// peak), searched within 1.5 widths. Edge to edge is the bead's width
-/// whatever the shape of its crown; the half-height width of a domed
-/// crown falls short of it.
-fn edges(profile: &[f32], centre: f64, width: f64) -> Option<(f64, f64)> {
+/// The bead's edges either side of a ridge at `centre`: the steepest rise
+/// before it and the steepest fall after it (the profile's slope over ±2
+/// samples, refined by a parabola through the peak), searched from
+/// `within.0` to `within.1` samples off the centre. Edge to edge is the
+/// bead's width whatever the shape of its crown; the half-height width of
+/// a domed crown falls short of it.
+fn edges(profile: &[f32], centre: f64, within: (f64, f64)) -> Option<(f64, f64)> {
     let n = profile.len();
     let slope = |k: usize| -> Option<f64> {
         if k < 2 || k + 2 >= n {
@@ -190,7 +227,7 @@ fn edges(profile: &[f32], centre: f64, width: f64) -> Option<(f64, f64)> {
         v.is_finite().then_some(v)
     };
     let c = centre.round().clamp(0.0, (n - 1) as f64) as usize;
-    let reach = (1.5 * width).ceil() as usize;
+    let (near, reach) = (within.0.max(0.0).floor() as usize, within.1.ceil() as usize);
     let peak = |range: std::ops::RangeInclusive<usize>, sign: f64| -> Option<f64> {
         let (mut best, mut at) = (0.0, None);
         for k in range {
@@ -209,8 +246,8 @@ fn edges(profile: &[f32], centre: f64, width: f64) -> Option<(f64, f64)> {
         };
         Some(k as f64 + off)
     };
-    let left = peak(c.saturating_sub(reach)..=c, 1.0)?;
-    let right = peak(c..=(c + reach).min(n - 1), -1.0)?;
+    let left = peak(c.saturating_sub(reach)..=c.saturating_sub(near), 1.0)?;
+    let right = peak((c + near).min(n - 1)..=(c + reach).min(n - 1), -1.0)?;
     (right > left).then_some((left, right))
 }
 
