@@ -1,8 +1,8 @@
 //! `beadtrack map` on a tracked run: the mosaic in mm with its sidecar, the
 //! bead's profile along its length, the screen's flags, the pictures; gaps
 //! placed in a plate are found, a clean bead gets no flag, registration
-//! undoes a robot's pose errors; a `--plate-image` run is measured against
-//! its truth axis; a missing frame, a pose glitch and a single frame are
+//! undoes a robot's pose errors (a `--plate-image` run against its truth
+//! axis: `track_cli.rs`); a missing frame, a pose glitch and a single frame are
 //! mapped as far as they go and said; a capture (no poses) and a map over
 //! the memory bound are refused.
 #![allow(clippy::unwrap_used, clippy::panic)] // tests
@@ -160,53 +160,4 @@ fn placed_gaps_are_found_and_registration_undoes_pose_errors() {
     assert!((placed(&off) - logged).abs() < 1e-9, "unregistered frames sit at their logged poses");
     assert!(placed(&on) < 0.3 * logged, "registered {} of logged {logged}", placed(&on));
     assert!(on["truth"]["centreline_rms_mm"].as_f64().unwrap() < off["truth"]["centreline_rms_mm"].as_f64().unwrap());
-}
-
-#[test]
-fn a_plate_image_run_is_measured_against_its_truth_axis() {
-    let tmp = tempfile::tempdir().unwrap();
-    // A 100 x 50 mm plate drawn at 0.1 mm/px, a straight bead from (10, 20) to (90, 30) mm.
-    let sc = tmp.path().join("plate.toml");
-    std::fs::write(
-        &sc,
-        "name = \"p\"\ndescription = \"d\"\n[plate]\nwidth_mm = 100.0\nheight_mm = 50.0\n\
-         [[beads]]\npath = { kind = \"line\", from = [10.0, 20.0], to = [90.0, 30.0] }\nwidth_mm = 3.0\n\
-         [lighting]\nlamp_fraction = 0.0\n[camera]\nwidth_px = 1000\nheight_px = 500\n[start]\nx_mm = 50.0\ny_mm = 25.0\n",
-    )
-    .unwrap();
-    let img = tmp.path().join("plate.png");
-    assert!(
-        beadtrack(&["render", "--scenario-file", sc.to_str().unwrap(), "-o", img.to_str().unwrap()]).status.success()
-    );
-    let truth = tmp.path().join("axis.csv");
-    std::fs::write(&truth, "x_px,y_px\n99.5,199.5\n899.5,299.5\n").unwrap();
-    let dir = tmp.path().join("run");
-    let heading = (10f64).atan2(80.0).to_degrees().to_string();
-    let out = beadtrack(&[
-        "track",
-        "--plate-image",
-        img.to_str().unwrap(),
-        "--mm-per-px",
-        "0.1",
-        "--start",
-        "12,20.5",
-        "--heading",
-        &heading,
-        "--truth",
-        truth.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(out.status.success(), "{}", err(&out));
-    let info: Value = serde_json::from_slice(&beadtrack(&["map", "--json", dir.to_str().unwrap()]).stdout).unwrap();
-    let t = &info["truth"];
-    assert!(t["source"].as_str().unwrap().contains("truth.csv"), "{t}");
-    assert!(t["stations"].as_u64().unwrap() > 60, "{t}");
-    assert!(t["centreline_rms_mm"].as_f64().unwrap() < 0.1, "{t}");
-    // --truth in a run that is not a plate-image run: refused, with why.
-    let sim = tmp.path().join("sim");
-    assert!(beadtrack(&["track", "-q", "--out", sim.to_str().unwrap()]).status.success());
-    let out = beadtrack(&["map", "--truth", truth.to_str().unwrap(), sim.to_str().unwrap()]);
-    assert!(out.status.success(), "a simulated run is measured against its own plate: {}", err(&out));
 }

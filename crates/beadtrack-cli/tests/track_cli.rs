@@ -306,9 +306,15 @@ fn a_plate_image_is_tracked_in_closed_loop_and_bad_plates_are_refused() {
     assert_eq!(s["stop_reason"], "bead_end", "{s}");
     assert!(s["mean_offset_mm"].as_f64().unwrap() < 0.2, "{s}");
     assert!(s["end_error_mm"].as_f64().unwrap() < 2.0, "{s}");
-    for f in ["log.jsonl", "summary.json", "config.toml", "path.png", "frames/frame_00000.png"] {
+    for f in ["log.jsonl", "summary.json", "config.toml", "path.png", "frames/frame_00000.png", "truth.csv"] {
         assert!(dir.join(f).exists(), "{f}");
     }
+    // Its bead map, against the truth axis the run keeps (issue #12).
+    let info = ok_json(&beadtrack(&["map", "--json", dir.to_str().unwrap()]));
+    let t = &info["truth"];
+    assert!(t["source"].as_str().unwrap().contains("truth.csv"), "{t}");
+    assert!(t["stations"].as_u64().unwrap() > 60, "{t}");
+    assert!(t["centreline_rms_mm"].as_f64().unwrap() < 0.1, "{t}");
     // A plate smaller than the camera window, a start off the plate, a bad truth file.
     let small = tmp.path().join("small.png");
     beadtrack_io::write_png_u16(&small, &beadtrack_core::Frame::filled(100, 100, 1000u16)).unwrap();
