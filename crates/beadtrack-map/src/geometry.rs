@@ -157,9 +157,22 @@ fn measure_along(
     for (s_mm, g, t) in resample(guide, step) {
         let normal = [-t[1], t[0]];
         profile.clear();
+        // Each sample is the median of seven, 0.2 mm apart along the bead:
+        // a spatter bead (under 0.5 mm across) beside the edge falls in
+        // three of them at most and is dropped; the edge's own wander (mm
+        // long) is kept.
         profile.extend((0..=2 * n).map(|k| {
             let d = (k as f64 - n as f64) * m;
-            mosaic.sample([g[0] + d * normal[0], g[1] + d * normal[1]]).map_or(f32::NAN, |v| v as f32)
+            let mut v = [f32::NAN; 7];
+            for (j, a) in [-0.6, -0.4, -0.2, 0.0, 0.2, 0.4, 0.6].into_iter().enumerate() {
+                let q = [g[0] + d * normal[0] + a * t[0], g[1] + d * normal[1] + a * t[1]];
+                v[j] = mosaic.sample(q).map_or(f32::NAN, |x| x as f32);
+            }
+            if v.iter().any(|x| x.is_nan()) {
+                return v[3];
+            }
+            v.sort_by(f32::total_cmp);
+            v[3]
         }));
         features_into(&profile, width_samples, cfg.min_contrast, &mut scratch, &mut found);
         // The strongest ridge, the nearer the guide on a tie; knowing the
