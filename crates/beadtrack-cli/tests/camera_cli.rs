@@ -2,7 +2,8 @@
 //! records a sequence that `detect` and `replay` read back; `track --camera`
 //! closes the loop through the capture thread, records every camera frame with
 //! `--record all`, holds the robot while frames are missing and logs it, and
-//! stops cleanly, its run directory complete, when the camera is unplugged.
+//! stops cleanly, its run directory complete, when the camera is unplugged;
+//! its recording, replayed, maps (`beadtrack map`).
 //! The GenICam path against a genuine GigE Vision peer is `camera_gige.rs`.
 #![allow(clippy::unwrap_used, clippy::panic)] // tests
 
@@ -123,6 +124,18 @@ fn track_with_a_live_camera_closes_the_loop_and_records_every_camera_frame() {
     // The frames the tracker used replay exactly.
     let out = beadtrack(&["replay", d]);
     assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), stderr(&out));
+    // The live recording, replayed, maps (issue #12): its frames came from the
+    // camera's thread, matched to poses by arrival.
+    let out = beadtrack(&["map", "--json", d]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let info: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(info["frames"].as_u64().unwrap() as usize, images, "{info}");
+    let (found, stations) = (info["bead_found"].as_f64().unwrap(), info["bead_stations"].as_f64().unwrap());
+    assert!(stations > 200.0 && found > 0.9 * stations, "{info}");
+    assert_eq!(info["flags"], 0, "{info}");
+    if !info["truth"].is_null() {
+        assert!(info["truth"]["centreline_rms_mm"].as_f64().unwrap() < 0.2, "{info}");
+    }
 }
 
 #[test]
