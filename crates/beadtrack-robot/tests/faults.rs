@@ -133,7 +133,11 @@ fn a_slow_tracker_makes_the_link_hold_and_say_so() {
         assert!(case.link.take_events().iter().any(|e| e.kind == "watchdog"), "{}", case.name);
         // It corrected towards the target, then held: never past it.
         assert!(report.final_pose.x_mm > 0.5 && report.final_pose.x_mm <= 5.0 + 1e-6, "{}: {report:?}", case.name);
-        assert!(report.missing * 100 <= report.cycles && report.non_finite == 0, "{}: {report:?}", case.name);
+        // The link answers through the hold. A link that fell silent would miss
+        // every cycle after the command (about 140 of 150); a reply late on
+        // this shared 2-core machine now and then is not what is tested
+        // (2 of 150 were seen with the whole test suite running).
+        assert!(report.missing * 20 <= report.cycles && report.non_finite == 0, "{}: {report:?}", case.name);
     }
 }
 
