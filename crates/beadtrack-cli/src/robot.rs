@@ -151,7 +151,7 @@ impl JobRobot {
             }
             RobotArg::Rapid(addr) => {
                 let link = RapidLink::bind(*addr, config.safety, config.connect_timeout_s)
-                    .map(|l| l.only_from(config.controller))
+                    .map(|l| l.only_from(config.controller).with_camera_offset(config.cell.camera_offset_mm))
                     .with_context(|| format!("cannot listen for the RAPID module on {addr}"))?;
                 eprintln!(
                     "beadtrack: RAPID socket link listening on {}; waiting for the robot",
@@ -304,7 +304,8 @@ pub struct EmulatorArgs {
     /// Fault: restart the sequence numbers at this cycle.
     #[arg(long)]
     restart_at: Option<u64>,
-    /// Cell frames and limits: a job config whose [robot.cell] to use.
+    /// Cell frames and limits: a job config whose [robot.cell], and whose
+    /// [calibration] camera_offset_mm (the camera off the tool point), to use.
     #[arg(long, value_name = "FILE")]
     config: Option<std::path::PathBuf>,
 }
@@ -390,10 +391,16 @@ pub fn emulate(a: EmulatorArgs) -> Result<ExitCode> {
             emulator::run(&config, &mut c, &stop).with_context(|| format!("emulator on {}", config.listen))?
         }
         EmulatedProtocol::Rapid => {
-            let (frames, pose) =
-                beadtrack_robot::rapid::emulate_robot(config.sensor, start, a.cycles.unwrap_or(100_000))
-                    .with_context(|| format!("RAPID robot connecting to {}", config.sensor))?;
-            println!("{}", serde_json::json!({ "frames": frames, "final_pose": pose }));
+            // The RAPID robot speaks its tool point; the camera is the calibration's offset off it.
+            let offset = config.cell.camera_offset_mm;
+            let (frames, tool) = beadtrack_robot::rapid::emulate_robot(
+                config.sensor,
+                start.camera_to_tool(offset),
+                a.cycles.unwrap_or(100_000),
+            )
+            .with_context(|| format!("RAPID robot connecting to {}", config.sensor))?;
+            let pose = tool.tool_to_camera(offset);
+            println!("{}", serde_json::json!({ "frames": frames, "final_pose": pose, "final_tool_pose": tool }));
             return Ok(ExitCode::SUCCESS);
         }
         EmulatedProtocol::Rsi => {

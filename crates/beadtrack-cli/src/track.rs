@@ -64,7 +64,7 @@ impl JobConfig {
         let _: JobConfig = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
         let mut merged: toml::Table = toml::from_str(TRACK_TOML).context("configs/track.toml")?;
         merge_tables(&mut merged, toml::from_str(&text).with_context(|| format!("in config {origin}"))?);
-        let cfg: JobConfig =
+        let mut cfg: JobConfig =
             merged.try_into().with_context(|| format!("in config {origin} (over configs/track.toml)"))?;
         cfg.robot.validate().map_err(|e| anyhow::anyhow!("in config {origin}: {e}"))?;
         cfg.detect.validate().with_context(|| format!("in config {origin}"))?;
@@ -73,6 +73,8 @@ impl JobConfig {
         if let Some(c) = &cfg.calibration {
             c.validate().with_context(|| format!("in config {origin}: [calibration]"))?;
         }
+        // The robot links place the camera by the calibration's offset from the tool point.
+        cfg.robot.cell.camera_offset_mm = cfg.calibration.as_ref().map_or([0.0; 2], |c| c.camera_offset_mm);
         Ok(cfg)
     }
 }

@@ -35,6 +35,28 @@ impl Pose {
     pub fn is_finite(&self) -> bool {
         self.x_mm.is_finite() && self.y_mm.is_finite() && self.theta_deg.is_finite()
     }
+
+    /// The camera pose (image centre) of a robot tool point at this pose,
+    /// with the image centre `camera_offset_mm` off the tool point: `[x, y]`
+    /// in the workobject axes at angle 0 (x along image columns, y along
+    /// rows), turning with the tool.
+    pub fn tool_to_camera(self, camera_offset_mm: [f64; 2]) -> Pose {
+        let [dx, dy] = turned(camera_offset_mm, self.theta_deg);
+        Pose { x_mm: self.x_mm + dx, y_mm: self.y_mm + dy, theta_deg: self.theta_deg }
+    }
+
+    /// The tool point that puts the image centre at this camera pose: the
+    /// inverse of [`Pose::tool_to_camera`].
+    pub fn camera_to_tool(self, camera_offset_mm: [f64; 2]) -> Pose {
+        let [dx, dy] = turned(camera_offset_mm, self.theta_deg);
+        Pose { x_mm: self.x_mm - dx, y_mm: self.y_mm - dy, theta_deg: self.theta_deg }
+    }
+}
+
+/// `v` turned by `deg` in the plate's plane (+x towards +y).
+fn turned(v: [f64; 2], deg: f64) -> [f64; 2] {
+    let (s, c) = deg.to_radians().sin_cos();
+    [c * v[0] - s * v[1], s * v[0] + c * v[1]]
 }
 
 /// A relative move of the camera, in the workobject frame.
@@ -57,6 +79,16 @@ impl Move {
     /// True when every field is finite.
     pub fn is_finite(&self) -> bool {
         self.dx_mm.is_finite() && self.dy_mm.is_finite() && self.dtheta_deg.is_finite()
+    }
+
+    /// The tool move that carries the image centre by this move, from the
+    /// camera pose `at`, with the camera `camera_offset_mm` off the tool
+    /// point (see [`Pose::tool_to_camera`]). Turning by `dθ` swings the image
+    /// centre round the tool point; the translation makes up for it.
+    pub fn camera_to_tool(self, at: Pose, camera_offset_mm: [f64; 2]) -> Move {
+        let from = at.camera_to_tool(camera_offset_mm);
+        let to = at.moved(self).camera_to_tool(camera_offset_mm);
+        Move { dx_mm: to.x_mm - from.x_mm, dy_mm: to.y_mm - from.y_mm, dtheta_deg: self.dtheta_deg }
     }
 }
 
@@ -116,5 +148,44 @@ impl<T: RobotLink + ?Sized> RobotLink for &mut T {
     }
     fn hold(&mut self, why: &str) {
         (**self).hold(why);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn near(a: Pose, b: Pose) -> bool {
+        (a.x_mm - b.x_mm).abs() < 1e-9 && (a.y_mm - b.y_mm).abs() < 1e-9 && (a.theta_deg - b.theta_deg).abs() < 1e-9
+    }
+
+    #[test]
+    fn a_camera_off_the_tool_turns_with_it() {
+        let o = [0.0, 45.0];
+        // At 0 the image centre is 45 mm along +y of the tool point; at 90 it is along -x.
+        assert!(near(Pose::new(10.0, 20.0, 0.0).tool_to_camera(o), Pose::new(10.0, 65.0, 0.0)));
+        assert!(near(Pose::new(10.0, 20.0, 90.0).tool_to_camera(o), Pose::new(-35.0, 20.0, 90.0)));
+        for t in [-170.0, -30.0, 0.0, 12.5, 179.0] {
+            let p = Pose::new(3.0, -4.0, t);
+            assert!(near(p.tool_to_camera(o).camera_to_tool(o), p));
+        }
+    }
+
+    #[test]
+    fn a_tool_move_puts_the_image_centre_where_the_camera_move_says() {
+        let o = [30.0, -12.0];
+        let camera = Pose::new(100.0, 50.0, 20.0);
+        for m in [Move::new(5.0, -1.0, 0.0), Move::new(2.0, 3.0, 15.0), Move::new(0.0, 0.0, -90.0)] {
+            let t = m.camera_to_tool(camera, o);
+            let tool_after = camera.camera_to_tool(o).moved(t);
+            assert!(near(tool_after.tool_to_camera(o), camera.moved(m)), "{m:?}");
+            // A turn moves the tool: sending the camera move as it is would miss.
+            if m.dtheta_deg != 0.0 {
+                let naive = camera.camera_to_tool(o).moved(m).tool_to_camera(o);
+                assert!((naive.x_mm - camera.moved(m).x_mm).hypot(naive.y_mm - camera.moved(m).y_mm) > 1.0);
+            } else {
+                assert_eq!((t.dx_mm, t.dy_mm), (m.dx_mm, m.dy_mm));
+            }
+        }
     }
 }

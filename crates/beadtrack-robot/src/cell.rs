@@ -17,11 +17,21 @@ pub struct Cell {
     pub workobject_rz_deg: f64,
     /// Height of the camera's tool point over the plate, mm.
     pub camera_height_mm: f64,
+    /// Where the image centre lies off the tool point, mm, in the workobject
+    /// axes at angle 0 (see [`Pose::tool_to_camera`]). Not a `[robot.cell]`
+    /// key: it is `[calibration] camera_offset_mm`, which the job copies here.
+    #[serde(skip)]
+    pub camera_offset_mm: [f64; 2],
 }
 
 impl Default for Cell {
     fn default() -> Self {
-        Cell { workobject_origin_mm: [0.0; 3], workobject_rz_deg: 0.0, camera_height_mm: 300.0 }
+        Cell {
+            workobject_origin_mm: [0.0; 3],
+            workobject_rz_deg: 0.0,
+            camera_height_mm: 300.0,
+            camera_offset_mm: [0.0; 2],
+        }
     }
 }
 
@@ -58,32 +68,32 @@ impl Cell {
             * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
     }
 
-    /// The base-frame pose of a workobject pose.
+    /// The base-frame tool pose that puts the camera at the workobject pose
+    /// `pose` (the image centre).
     pub fn to_base(&self, pose: Pose) -> BasePose {
         let wobj = self.workobject();
-        let p = wobj * nalgebra::Point3::new(pose.x_mm, pose.y_mm, self.camera_height_mm);
+        let tool = pose.camera_to_tool(self.camera_offset_mm);
+        let p = wobj * nalgebra::Point3::new(tool.x_mm, tool.y_mm, self.camera_height_mm);
         BasePose { pos_mm: p.coords, orient: wobj.rotation * Self::tool_in_workobject(pose.theta_deg) }
     }
 
-    /// The workobject pose of a base-frame pose: the tool point projected on
-    /// the plate, and the heading of the tool's x axis in the plate's plane.
+    /// The camera's workobject pose for a base-frame tool pose: the tool
+    /// point projected on the plate and moved by the camera offset, and the
+    /// heading of the tool's x axis in the plate's plane.
     pub fn to_workobject(&self, base: &BasePose) -> Pose {
         let wobj = self.workobject();
         let p = wobj.inverse() * nalgebra::Point3::from(base.pos_mm);
         let x_axis = wobj.rotation.inverse() * (base.orient * Vector3::x());
-        Pose::new(p.x, p.y, x_axis.y.atan2(x_axis.x).to_degrees())
+        Pose::new(p.x, p.y, x_axis.y.atan2(x_axis.x).to_degrees()).tool_to_camera(self.camera_offset_mm)
     }
 
     /// This cell with the workobject placed so that `base` is the workobject pose `at`.
     pub fn anchored(&self, base: &BasePose, at: Pose) -> Cell {
         let rz_deg = base.yaw_deg() - at.theta_deg;
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rz_deg.to_radians());
-        let o = base.pos_mm - rot * Vector3::new(at.x_mm, at.y_mm, self.camera_height_mm);
-        Cell {
-            workobject_origin_mm: [o.x, o.y, o.z],
-            workobject_rz_deg: rz_deg,
-            camera_height_mm: self.camera_height_mm,
-        }
+        let tool = at.camera_to_tool(self.camera_offset_mm);
+        let o = base.pos_mm - rot * Vector3::new(tool.x_mm, tool.y_mm, self.camera_height_mm);
+        Cell { workobject_origin_mm: [o.x, o.y, o.z], workobject_rz_deg: rz_deg, ..*self }
     }
 
     /// A workobject-frame displacement as a base-frame vector, mm.
@@ -98,8 +108,12 @@ mod tests {
 
     #[test]
     fn poses_round_trip_through_the_base_frame() {
-        let cell =
-            Cell { workobject_origin_mm: [800.0, -250.0, 120.0], workobject_rz_deg: 30.0, camera_height_mm: 250.0 };
+        let cell = Cell {
+            workobject_origin_mm: [800.0, -250.0, 120.0],
+            workobject_rz_deg: 30.0,
+            camera_height_mm: 250.0,
+            ..Cell::default()
+        };
         for &(x, y, t) in &[(0.0, 0.0, 0.0), (12.5, -3.0, 45.0), (-100.0, 40.0, -170.0), (5.0, 5.0, 179.0)] {
             let back = cell.to_workobject(&cell.to_base(Pose::new(x, y, t)));
             assert!((back.x_mm - x).abs() < 1e-9 && (back.y_mm - y).abs() < 1e-9, "{back:?}");
@@ -115,5 +129,32 @@ mod tests {
         let b = Cell::default().to_base(Pose::new(1.0, 2.0, 0.0));
         assert!(((b.orient * Vector3::z()) + Vector3::z()).norm() < 1e-12);
         assert!((b.pos_mm - Vector3::new(1.0, 2.0, 300.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_camera_off_the_tool_point_is_placed_by_the_tools_turn() {
+        let cell = Cell {
+            workobject_origin_mm: [800.0, -250.0, 120.0],
+            workobject_rz_deg: 30.0,
+            camera_height_mm: 250.0,
+            camera_offset_mm: [0.0, 45.0],
+        };
+        let plain = Cell { camera_offset_mm: [0.0; 2], ..cell };
+        for &(x, y, t) in &[(0.0, 0.0, 0.0), (12.5, -3.0, 45.0), (-100.0, 40.0, -170.0)] {
+            let camera = Pose::new(x, y, t);
+            let base = cell.to_base(camera);
+            let back = cell.to_workobject(&base);
+            assert!((back.x_mm - x).abs() < 1e-9 && (back.y_mm - y).abs() < 1e-9, "{back:?}");
+            // The tool point is 45 mm off the image centre, turned with the tool.
+            let tool = plain.to_workobject(&base);
+            let (dx, dy) = (x - tool.x_mm, y - tool.y_mm);
+            let (s, c) = t.to_radians().sin_cos();
+            assert!((dx - -45.0 * s).abs() < 1e-9 && (dy - 45.0 * c).abs() < 1e-9, "{dx} {dy} at {t}");
+        }
+        // Anchored with an offset: the controller's tool pose is the camera at `at`.
+        let base = BasePose { pos_mm: Vector3::new(5.0, 6.0, 7.0), orient: UnitQuaternion::identity() };
+        let at = Pose::new(24.0, 84.5, 0.0);
+        let w = cell.anchored(&base, at).to_workobject(&base);
+        assert!((w.x_mm - 24.0).abs() < 1e-9 && (w.y_mm - 84.5).abs() < 1e-9, "{w:?}");
     }
 }

@@ -112,7 +112,7 @@ pub struct EmulatorReport {
     pub wrong_echo: u64,
     /// Non-finite corrections received.
     pub non_finite: u64,
-    /// The robot's final pose, workobject frame.
+    /// The camera's final pose (the image centre), workobject frame.
     pub final_pose: Pose,
     /// Largest lateral path correction received, mm.
     pub max_lateral_mm: f64,

@@ -86,6 +86,8 @@ pub struct RapidLink {
     controller: Option<std::net::IpAddr>,
     /// Connections refused for coming from another address.
     pub foreign: u64,
+    /// The image centre off the tool point ([`RapidLink::with_camera_offset`]).
+    camera_offset_mm: [f64; 2],
 }
 
 impl RapidLink {
@@ -106,6 +108,7 @@ impl RapidLink {
             frames: 0,
             controller: None,
             foreign: 0,
+            camera_offset_mm: [0.0; 2],
         })
     }
 
@@ -113,6 +116,15 @@ impl RapidLink {
     /// others are closed at once and counted in [`RapidLink::foreign`].
     pub fn only_from(mut self, controller: Option<std::net::IpAddr>) -> RapidLink {
         self.controller = controller;
+        self
+    }
+
+    /// The POSE lines are of a tool point that the image centre lies
+    /// `camera_offset_mm` off ([`Pose::tool_to_camera`]): poses are turned
+    /// into camera poses, and each camera move into the tool move that makes
+    /// it. The safety caps hold for the camera move.
+    pub fn with_camera_offset(mut self, camera_offset_mm: [f64; 2]) -> RapidLink {
+        self.camera_offset_mm = camera_offset_mm;
         self
     }
 
@@ -222,7 +234,7 @@ impl RobotLink for RapidLink {
                     self.frames += 1;
                     self.pending = true;
                     self.malformed_run = 0;
-                    return Ok(p.pose);
+                    return Ok(p.pose.tool_to_camera(self.camera_offset_mm));
                 }
                 Err(e) => {
                     self.malformed += 1;
@@ -250,6 +262,8 @@ impl RobotLink for RapidLink {
         for e in cuts {
             self.event(e);
         }
+        let camera = self.last.map_or_else(Pose::default, |l| l.pose.tool_to_camera(self.camera_offset_mm));
+        let m = m.camera_to_tool(camera, self.camera_offset_mm);
         self.send(&format!("MOVE {seq} {:.3} {:.3} {:.3}", m.dx_mm, m.dy_mm, m.dtheta_deg))
     }
 }
@@ -355,5 +369,31 @@ mod tests {
         assert_eq!(link.malformed, 2);
         let kinds: Vec<&str> = link.take_events().iter().map(|e| e.kind).collect();
         assert_eq!(kinds, ["malformed", "malformed", "clamped"]);
+    }
+
+    #[test]
+    fn a_camera_off_the_tool_point_is_reported_and_moved_as_the_camera() {
+        let mut link = RapidLink::bind("127.0.0.1:0".parse().unwrap(), Safety::default(), 5.0)
+            .unwrap()
+            .with_camera_offset([0.0, 45.0]);
+        let addr = link.local_addr().unwrap();
+        let robot = std::thread::spawn(move || {
+            let mut s = TcpStream::connect(addr).unwrap();
+            let mut r = BufReader::new(s.try_clone().unwrap());
+            s.write_all(b"POSE 1 10 20 300 90\n").unwrap();
+            let mut reply = String::new();
+            r.read_line(&mut reply).unwrap();
+            reply
+        });
+        // At 90 degrees the image centre is 45 mm along -x of the tool point.
+        let p = link.current_pose().unwrap();
+        assert!((p.x_mm - -35.0).abs() < 1e-9 && (p.y_mm - 20.0).abs() < 1e-9 && p.theta_deg == 90.0, "{p:?}");
+        // Turning the camera 2 degrees about its own centre swings the tool
+        // point round it: the tool moves by 45 mm x (sin 92 - sin 90, cos 90 - cos 92).
+        link.send_move(Move::new(0.0, 0.0, 2.0)).unwrap();
+        let f: Vec<f64> = robot.join().unwrap().split_whitespace().skip(2).map(|v| v.parse().unwrap()).collect();
+        let a = 92f64.to_radians();
+        let want = [45.0 * (a.sin() - 1.0), -45.0 * a.cos(), 2.0];
+        assert!(f.iter().zip(want).all(|(g, w)| (g - w).abs() < 2e-3), "{f:?} against {want:?}");
     }
 }

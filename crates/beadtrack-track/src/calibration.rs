@@ -20,9 +20,13 @@ pub struct Calibration {
     /// columns run along +x and rows along +y.
     #[serde(default = "identity")]
     pub axes: [[f64; 2]; 2],
-    /// Where the image centre is relative to the tool centre point, in the
-    /// tool frame at angle 0 (mm). Moves are of the image centre, so this
-    /// only matters when the camera turns.
+    /// Where the image centre is relative to the robot's tool point (TCP),
+    /// mm: `[x, y]` in the workobject axes when the camera's angle is 0 (x
+    /// along image columns, y along rows), turning with the tool. The robot
+    /// links report the camera pose as the tool pose plus this, and send the
+    /// tool move that carries the camera where the tracker says; a turn
+    /// swings the tool round the image centre. 0, 0 when the tool frame's
+    /// TCP is the image centre.
     #[serde(default)]
     pub camera_offset_mm: [f64; 2],
 }
@@ -108,20 +112,10 @@ impl Calibration {
     /// when the tool is at `theta_deg`: with the camera `camera_offset_mm`
     /// off the TCP, turning by `dθ` swings the image centre round the TCP,
     /// and the translation makes up for it. The simulator moves the image
-    /// centre directly; a real robot link sends this.
+    /// centre directly; the robot links convert every pose with the same
+    /// offset ([`beadtrack_core::Pose::camera_to_tool`]).
     pub fn tcp_move(&self, image_move: beadtrack_core::Move, theta_deg: f64) -> beadtrack_core::Move {
-        let rot = |deg: f64, v: [f64; 2]| {
-            let (s, c) = deg.to_radians().sin_cos();
-            [c * v[0] - s * v[1], s * v[0] + c * v[1]]
-        };
-        let o = self.camera_offset_mm;
-        let before = rot(theta_deg, o);
-        let after = rot(theta_deg + image_move.dtheta_deg, o);
-        beadtrack_core::Move::new(
-            image_move.dx_mm - (after[0] - before[0]),
-            image_move.dy_mm - (after[1] - before[1]),
-            image_move.dtheta_deg,
-        )
+        image_move.camera_to_tool(beadtrack_core::Pose::new(0.0, 0.0, theta_deg), self.camera_offset_mm)
     }
 
     /// The scale from lines of known length measured in the image (the
