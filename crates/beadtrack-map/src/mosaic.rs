@@ -632,8 +632,13 @@ impl Mosaic {
         f64::from(*median) / 0.954
     }
 
-    /// An 8-bit preview: the covered pixels stretched from their 0.5th to
-    /// their 99.5th percentile; uncovered pixels black.
+    /// An 8-bit preview by plateau histogram equalisation, the display
+    /// mapping of IR cameras: the covered pixels' histogram between their
+    /// 0.5th and 99.5th percentiles in 256 bins, each bin capped at
+    /// [`PREVIEW_PLATEAU`] times the mean bin, and its cumulative sum the
+    /// grey level. A linear stretch gives the hot bead the whole range and
+    /// leaves the plate beside it black; full equalisation gives the plate
+    /// most of it and drowns the bead. Uncovered pixels are black.
     pub fn preview(&self) -> Frame<u8> {
         let mut values: Vec<u16> = self
             .image
@@ -651,14 +656,38 @@ impl Mosaic {
         let pick = |q: f64| f64::from(values[((values.len() - 1) as f64 * q).round() as usize]);
         let (lo, hi) = (pick(0.005), pick(0.995));
         let span = (hi - lo).max(1.0);
+        const BINS: usize = 256;
+        let bin = |v: u16| (((f64::from(v) - lo) / span * BINS as f64).floor().max(0.0) as usize).min(BINS - 1);
+        let mut hist = [0f64; BINS];
+        for &v in &values {
+            hist[bin(v)] += 1.0;
+        }
+        let cap = PREVIEW_PLATEAU * values.len() as f64 / BINS as f64;
+        // cdf[i]: the share of the capped histogram below bin i's end.
+        let mut cdf = [0f64; BINS + 1];
+        for i in 0..BINS {
+            cdf[i + 1] = cdf[i] + hist[i].min(cap);
+        }
+        let total = cdf[BINS].max(1.0);
         for ((o, &v), &c) in out.as_mut_slice().iter_mut().zip(self.image.as_slice()).zip(self.covered.as_slice()) {
             if c == 1 {
-                *o = (((f64::from(v) - lo) / span).clamp(0.0, 1.0) * 255.0).round() as u8;
+                // Within a bin, linear between its ends.
+                let x = ((f64::from(v) - lo) / span * BINS as f64).clamp(0.0, BINS as f64);
+                let i = (x.floor() as usize).min(BINS - 1);
+                let level = cdf[i] + (cdf[i + 1] - cdf[i]) * (x - i as f64);
+                *o = (level / total * 255.0).round() as u8;
             }
         }
         out
     }
 }
+
+/// The preview's plateau: a bin of the histogram counts at most this many
+/// times the mean bin. Near 0, every occupied level range gets the same
+/// share of grey; without a cap, it is full equalisation. 1 keeps the
+/// bead's ripples and shows the plate beside it (3 brought out the lamp's
+/// glow and the shading left in the bead band more than the plate).
+pub const PREVIEW_PLATEAU: f64 = 1.0;
 
 #[cfg(test)]
 mod tests {
@@ -800,6 +829,41 @@ mod tests {
         let max = *p.as_slice().iter().max().unwrap();
         let min = *p.as_slice().iter().filter(|_| true).min().unwrap();
         assert!(max == 255 && min == 0, "{min}..{max}");
+    }
+
+    #[test]
+    fn the_preview_shows_the_plate_beside_a_hot_bead() {
+        // 90 % plate at 980..1020 counts, a bead at 4800..5200: a linear
+        // stretch would squeeze the plate into 40 / 4220 x 255, 2 or 3 grey levels.
+        let (w, h) = (200, 100);
+        let image = Frame::from_vec(
+            w,
+            h,
+            (0..w * h)
+                .map(|k| {
+                    let (x, y) = (k % w, k / w);
+                    let wobble = ((x * 7 + y * 13) % 41) as u16;
+                    if (45..55).contains(&y) { 4800 + 10 * wobble } else { 980 + wobble }
+                })
+                .collect(),
+        )
+        .unwrap();
+        let m = Mosaic {
+            image,
+            covered: Frame::filled(w, h, 1),
+            mm_per_px: 0.1,
+            origin_mm: [0.0, 0.0],
+            frames: 1,
+            placement: Vec::new(),
+            footprints_mm: Vec::new(),
+        };
+        let p = m.preview();
+        let plate: Vec<u8> = (0..w).map(|x| p.get(x, 10).unwrap()).collect();
+        let bead: Vec<u8> = (0..w).map(|x| p.get(x, 50).unwrap()).collect();
+        let spread = |v: &[u8]| v.iter().max().unwrap() - v.iter().min().unwrap();
+        assert!(spread(&plate) >= 15, "plate greys {plate:?}");
+        assert!(spread(&bead) >= 20, "bead greys {bead:?}");
+        assert!(bead.iter().min() > plate.iter().max(), "the bead stays brighter than the plate");
     }
 
     #[test]
