@@ -54,33 +54,38 @@ pub struct MapArgs {
     /// Where to write (default RUN_DIR/map).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
-    /// The map's pixel size, mm (default: the camera's).
+    /// The map's pixel size, mm ([map] mm_per_px; default: the camera's).
     #[arg(long, value_name = "S")]
     mm_per_px: Option<f64>,
-    /// The largest map, pixels; a bigger one is refused with the size it would need.
-    #[arg(long, value_name = "N", default_value_t = MosaicConfig::default().max_pixels)]
-    max_pixels: u64,
-    /// Keep the camera's shading (the lamp, the lens) in the map.
+    /// The largest map, pixels; a bigger one is refused with the size it would
+    /// need ([map] max_pixels, default 60000000).
+    #[arg(long, value_name = "N")]
+    max_pixels: Option<u64>,
+    /// Keep the camera's shading (the lamp, the lens) in the map ([map] flat_field = false).
     #[arg(long)]
     no_flat_field: bool,
-    /// Place frames by their logged poses only, without registration.
+    /// Place frames by their logged poses only, without registration ([map] register = false).
     #[arg(long)]
     no_register: bool,
-    /// Registration moves a frame at most this far from its logged pose, mm.
-    #[arg(long, value_name = "MM", default_value_t = MosaicConfig::default().max_shift_mm)]
-    max_shift_mm: f64,
-    /// Distance between the stations of the bead's profile, mm.
-    #[arg(long, value_name = "MM", default_value_t = 1.0)]
-    step_mm: f64,
-    /// The bead's nominal width for the screen, mm (default: the median measured).
+    /// Registration moves a frame at most this far from its logged pose, mm
+    /// ([map] max_shift_mm, default 1).
+    #[arg(long, value_name = "MM")]
+    max_shift_mm: Option<f64>,
+    /// Distance between the stations of the bead's profile, mm ([map] step_mm, default 1).
+    #[arg(long, value_name = "MM")]
+    step_mm: Option<f64>,
+    /// The bead's nominal width for the screen, mm ([map] width_mm; default:
+    /// the median measured).
     #[arg(long, value_name = "MM")]
     width_mm: Option<f64>,
-    /// The width band is nominal ± this, mm (default: 25 % of nominal).
+    /// The width band is nominal ± this, mm ([map] width_tol_mm; default: 25 %
+    /// of nominal).
     #[arg(long, value_name = "MM")]
     width_tol_mm: Option<f64>,
-    /// The shortest stretch without bead that is flagged as a gap, mm.
-    #[arg(long, value_name = "MM", default_value_t = ScreenConfig::default().min_gap_mm)]
-    min_gap_mm: f64,
+    /// The shortest stretch without bead that is flagged as a gap, mm
+    /// ([map] min_gap_mm, default 2).
+    #[arg(long, value_name = "MM")]
+    min_gap_mm: Option<f64>,
     /// The true bead axis of a --plate-image run: CSV `x_px,y_px` in plate-image
     /// pixels (default: the run's truth.csv).
     #[arg(long, value_name = "FILE")]
@@ -100,18 +105,108 @@ impl MapArgs {
             dir: dir.to_path_buf(),
             out: None,
             mm_per_px: None,
-            max_pixels: MosaicConfig::default().max_pixels,
+            max_pixels: None,
             no_flat_field: false,
             no_register: false,
-            max_shift_mm: MosaicConfig::default().max_shift_mm,
-            step_mm: 1.0,
+            max_shift_mm: None,
+            step_mm: None,
             width_mm: None,
             width_tol_mm: None,
-            min_gap_mm: ScreenConfig::default().min_gap_mm,
+            min_gap_mm: None,
             truth: None,
             json: false,
             quiet: true,
         }
+    }
+}
+
+/// `[map]`: the bead map (`beadtrack map`, `track --map`; issue #12). A
+/// run keeps its job config, so `beadtrack map RUN_DIR` takes the `[map]`
+/// of the run; each key has a flag of `beadtrack map` that overrides it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, schemars::JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct MapConfig {
+    /// The map's pixel size, mm; absent: the camera's.
+    pub mm_per_px: Option<f64>,
+    /// The largest map, pixels; a bigger one is refused with the size it would need.
+    pub max_pixels: u64,
+    /// Take the camera's shading (the lamp, the lens) out of the map.
+    pub flat_field: bool,
+    /// Register each frame on the frames before it (else: the logged poses only).
+    pub register: bool,
+    /// Registration moves a frame at most this far from its logged pose, mm.
+    pub max_shift_mm: f64,
+    /// Distance between the stations of the bead's profile, mm.
+    pub step_mm: f64,
+    /// The bead's nominal width for the screen, mm; absent: the median measured.
+    pub width_mm: Option<f64>,
+    /// The width band is nominal ± this, mm; absent: 25 % of nominal.
+    pub width_tol_mm: Option<f64>,
+    /// The shortest stretch without bead that is flagged as a gap, mm.
+    pub min_gap_mm: f64,
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        let (m, s) = (MosaicConfig::default(), ScreenConfig::default());
+        MapConfig {
+            mm_per_px: m.mm_per_px,
+            max_pixels: m.max_pixels,
+            flat_field: m.flat_field,
+            register: m.register,
+            max_shift_mm: m.max_shift_mm,
+            step_mm: GeometryConfig::default().step_mm,
+            width_mm: s.width_mm,
+            width_tol_mm: s.width_tolerance_mm,
+            min_gap_mm: s.min_gap_mm,
+        }
+    }
+}
+
+impl MapConfig {
+    /// This config with `a`'s flags laid over it.
+    fn with_flags(&self, a: &MapArgs) -> MapConfig {
+        MapConfig {
+            mm_per_px: a.mm_per_px.or(self.mm_per_px),
+            max_pixels: a.max_pixels.unwrap_or(self.max_pixels),
+            flat_field: self.flat_field && !a.no_flat_field,
+            register: self.register && !a.no_register,
+            max_shift_mm: a.max_shift_mm.unwrap_or(self.max_shift_mm),
+            step_mm: a.step_mm.unwrap_or(self.step_mm),
+            width_mm: a.width_mm.or(self.width_mm),
+            width_tol_mm: a.width_tol_mm.or(self.width_tol_mm),
+            min_gap_mm: a.min_gap_mm.unwrap_or(self.min_gap_mm),
+        }
+    }
+
+    /// Every value in range, or the key and why.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        for (key, v, ok) in [
+            ("max_shift_mm", self.max_shift_mm, self.max_shift_mm.is_finite() && self.max_shift_mm >= 0.0),
+            ("step_mm", self.step_mm, self.step_mm.is_finite() && self.step_mm >= 0.01),
+            ("min_gap_mm", self.min_gap_mm, self.min_gap_mm.is_finite() && self.min_gap_mm >= 0.0),
+            ("mm_per_px", self.mm_per_px.unwrap_or(1.0), self.mm_per_px.is_none_or(positive)),
+            ("width_mm", self.width_mm.unwrap_or(1.0), self.width_mm.is_none_or(positive)),
+            (
+                "width_tol_mm",
+                self.width_tol_mm.unwrap_or(0.0),
+                self.width_tol_mm.is_none_or(|v| v.is_finite() && v >= 0.0),
+            ),
+        ] {
+            if !ok {
+                let want = match key {
+                    "step_mm" => "at least 0.01 mm",
+                    "mm_per_px" | "width_mm" => "a positive number of mm",
+                    _ => "0 or more mm",
+                };
+                return Err(format!("[map] {key} (--{}) {v}: {want}", key.replace('_', "-")));
+            }
+        }
+        if self.max_pixels == 0 {
+            return Err("[map] max_pixels (--max-pixels) 0: at least 1".into());
+        }
+        Ok(())
     }
 }
 
@@ -133,12 +228,9 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
     if !log.is_file() {
         bail!("{} is not a run directory (no log.jsonl)", a.dir.display());
     }
-    for (name, v) in [("--max-shift-mm", a.max_shift_mm), ("--step-mm", a.step_mm), ("--min-gap-mm", a.min_gap_mm)] {
-        if !(v.is_finite() && v >= 0.0) || (name == "--step-mm" && v < 0.01) {
-            bail!("{name} {v}: a positive number of mm");
-        }
-    }
     let cfg = JobConfig::load(Some(&a.dir.join("config.toml")))?;
+    let m = cfg.map.with_flags(&a);
+    m.validate().map_err(anyhow::Error::msg)?;
     let cal = cfg.calibration.clone().context("config.toml has no [calibration]: the map needs the pixel size")?;
     let (lines, cut) = read_run_log(&log)?;
     if let Some(note) = &cut {
@@ -167,11 +259,11 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
     let placed: Vec<PlacedFrame<'_>> =
         frames.iter().map(|(frame, k)| PlacedFrame { frame, pose: lines[*k].0.pose }).collect();
     let mcfg = MosaicConfig {
-        mm_per_px: a.mm_per_px,
-        max_pixels: a.max_pixels,
-        flat_field: !a.no_flat_field,
-        register: !a.no_register,
-        max_shift_mm: a.max_shift_mm,
+        mm_per_px: m.mm_per_px,
+        max_pixels: m.max_pixels,
+        flat_field: m.flat_field,
+        register: m.register,
+        max_shift_mm: m.max_shift_mm,
         ..MosaicConfig::default()
     };
     // Where the tracker saw the bead, as logged: the camera's shading is
@@ -187,7 +279,7 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
     }
     seen_w.retain(|w: &f64| w.is_finite() && *w > 0.0);
     seen_w.sort_by(f64::total_cmp);
-    let bead = seen_w.get(seen_w.len() / 2).map(|w| (seen.as_slice(), 0.5 * w + 1.5 + a.max_shift_mm));
+    let bead = seen_w.get(seen_w.len() / 2).map(|w| (seen.as_slice(), 0.5 * w + 1.5 + m.max_shift_mm));
     let mosaic =
         Mosaic::build_along(&placed, &cal, &mcfg, bead).with_context(|| format!("mapping {}", a.dir.display()))?;
     let out = a.out.clone().unwrap_or_else(|| a.dir.join("map"));
@@ -224,7 +316,7 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
     widths.retain(|w: &f64| w.is_finite() && *w > 0.0);
     widths.sort_by(f64::total_cmp);
     let gcfg = GeometryConfig {
-        step_mm: a.step_mm,
+        step_mm: m.step_mm,
         width_mm: widths.get(widths.len() / 2).copied().unwrap_or(GeometryConfig::default().width_mm),
         // A ridge stands out of the map's noise by 8 sigma.
         min_contrast: (8.0 * mosaic.noise_sigma()).max(1.0),
@@ -232,9 +324,9 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
     };
     let geometry = beadtrack_map::geometry::measure(&mosaic, &guide, &gcfg);
     let scfg = ScreenConfig {
-        width_mm: a.width_mm,
-        width_tolerance_mm: a.width_tol_mm,
-        min_gap_mm: a.min_gap_mm,
+        width_mm: m.width_mm,
+        width_tolerance_mm: m.width_tol_mm,
+        min_gap_mm: m.min_gap_mm,
         ..ScreenConfig::default()
     };
     let (mut flags, bands) = beadtrack_map::anomaly::screen(&geometry, &scfg);

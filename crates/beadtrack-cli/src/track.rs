@@ -46,6 +46,9 @@ pub struct JobConfig {
     /// Robot links (`--robot egm://...`): cell frames, safety limits, control law.
     #[serde(default)]
     pub robot: beadtrack_robot::LinkConfig,
+    /// The bead map (`beadtrack map`, `track --map`).
+    #[serde(default)]
+    pub map: crate::map::MapConfig,
 }
 
 impl JobConfig {
@@ -70,6 +73,7 @@ impl JobConfig {
         cfg.detect.validate().with_context(|| format!("in config {origin}"))?;
         cfg.tracker.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
         cfg.beadtrack.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
+        cfg.map.validate().map_err(anyhow::Error::msg).with_context(|| format!("in config {origin}"))?;
         if let Some(c) = &cfg.calibration {
             c.validate().with_context(|| format!("in config {origin}: [calibration]"))?;
         }

@@ -161,3 +161,35 @@ fn placed_gaps_are_found_and_registration_undoes_pose_errors() {
     assert!(placed(&on) < 0.3 * logged, "registered {} of logged {logged}", placed(&on));
     assert!(on["truth"]["centreline_rms_mm"].as_f64().unwrap() < off["truth"]["centreline_rms_mm"].as_f64().unwrap());
 }
+
+#[test]
+fn the_job_configs_map_section_sets_the_screen_and_flags_override_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let shipped =
+        std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/track.toml")).unwrap();
+    // seq1a's bead is 3 mm wide: against a drawing's 2.0 ± 0.3 mm it is too wide all along.
+    let job = tmp.path().join("job.toml");
+    std::fs::write(&job, shipped.replace("min_gap_mm = 2.0 ", "width_mm = 2.0\nwidth_tol_mm = 0.3\nmin_gap_mm = 2.0 "))
+        .unwrap();
+    let run = tmp.path().join("run");
+    let r = run.to_str().unwrap();
+    let out = beadtrack(&["track", "--config", job.to_str().unwrap(), "--map", "--out", r]);
+    assert!(out.status.success(), "{}", err(&out));
+    let bead: Value = serde_json::from_str(&std::fs::read_to_string(run.join("map/bead.json")).unwrap()).unwrap();
+    let flags = bead["flags"].as_array().unwrap();
+    assert!(!flags.is_empty() && flags.iter().all(|f| f["kind"] == "width"), "{flags:?}");
+    // The run keeps its [map]; a flag overrides it.
+    let out = beadtrack(&["map", "--json", "--width-mm", "3.0", "--out", tmp.path().join("m").to_str().unwrap(), r]);
+    assert!(out.status.success(), "{}", err(&out));
+    let info: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(info["flags"], 0, "{info}");
+    // A bad value names its key and its flag, from a config and from the command line.
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(&bad, "[map]\nstep_mm = 0.0\n").unwrap();
+    let out = beadtrack(&["track", "--config", bad.to_str().unwrap(), "--out", tmp.path().join("b").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(err(&out).contains("[map] step_mm (--step-mm) 0: at least 0.01 mm"), "{}", err(&out));
+    let out = beadtrack(&["map", "--min-gap-mm=-1", r]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(err(&out).contains("[map] min_gap_mm (--min-gap-mm) -1: 0 or more mm"), "{}", err(&out));
+}
