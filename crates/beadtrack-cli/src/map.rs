@@ -279,7 +279,9 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
     }
     seen_w.retain(|w: &f64| w.is_finite() && *w > 0.0);
     seen_w.sort_by(f64::total_cmp);
-    let bead = seen_w.get(seen_w.len() / 2).map(|w| (seen.as_slice(), 0.5 * w + 1.5 + m.max_shift_mm));
+    // The tracker's median width: the flat field's bead band, and the profile's prior.
+    let tracked_width_mm = seen_w.get(seen_w.len() / 2).copied();
+    let bead = tracked_width_mm.map(|w| (seen.as_slice(), 0.5 * w + 1.5 + m.max_shift_mm));
     let mosaic =
         Mosaic::build_along(&placed, &cal, &mcfg, bead).with_context(|| format!("mapping {}", a.dir.display()))?;
     let out = a.out.clone().unwrap_or_else(|| a.dir.join("map"));
@@ -287,16 +289,14 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
 
     // The guide of the bead's profile: the tracker's axis point at each
     // mapped frame where it tracked, else the camera centre, both moved by
-    // the frame's registration; and the tracker's width estimate.
+    // the frame's registration.
     let mut guide = Vec::new();
-    let mut widths = Vec::new();
     let mut heading = None;
     for ((_, k), p) in frames.iter().zip(&mosaic.placement) {
         let step = &lines[*k].0;
         let c = p.correction_mm;
         let at = match &step.decision.state {
             Some(s) if s.mode == beadtrack_track::bead::TrackMode::Track => {
-                widths.push(s.width_mm);
                 heading = Some(s.heading_deg);
                 s.axis_mm
             }
@@ -313,11 +313,9 @@ pub fn run(a: MapArgs) -> Result<ExitCode> {
         let (c, t) = (guide[0], [h.cos(), h.sin()]);
         guide = vec![[c[0] - half * t[0], c[1] - half * t[1]], [c[0] + half * t[0], c[1] + half * t[1]]];
     }
-    widths.retain(|w: &f64| w.is_finite() && *w > 0.0);
-    widths.sort_by(f64::total_cmp);
     let gcfg = GeometryConfig {
         step_mm: m.step_mm,
-        width_mm: widths.get(widths.len() / 2).copied().unwrap_or(GeometryConfig::default().width_mm),
+        width_mm: tracked_width_mm.unwrap_or(GeometryConfig::default().width_mm),
         // A ridge stands out of the map's noise by 8 sigma.
         min_contrast: (8.0 * mosaic.noise_sigma()).max(1.0),
         ..GeometryConfig::default()
@@ -485,13 +483,14 @@ fn simulated_truth(
     }
     // Between two beads the map runs across (thesis sequence 4: collinear
     // beads with a gap): a gap too, from one's end to the next one's start.
+    let centreline = geometry.centreline_mm();
     for b in 0..sim.paths().len().saturating_sub(1) {
         let (end, start) = (sim.paths()[b].point_at(sim.paths()[b].length_mm()), sim.paths()[b + 1].point_at(0.0));
         let len = (start[0] - end[0]).hypot(start[1] - end[1]);
         if len > 30.0 {
             continue; // another weld, not a gap in this one
         }
-        let on_course = |p: [f64; 2]| geometry.centreline_mm().iter().any(|c| (c[0] - p[0]).hypot(c[1] - p[1]) < 3.0);
+        let on_course = |p: [f64; 2]| centreline.iter().any(|c| (c[0] - p[0]).hypot(c[1] - p[1]) < 3.0);
         let mapped = on_course(end) && on_course(start);
         let seg_dist = |p: [f64; 2]| {
             let (dx, dy) = (start[0] - end[0], start[1] - end[1]);
