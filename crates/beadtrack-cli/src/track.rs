@@ -64,9 +64,16 @@ impl JobConfig {
         // Parsed alone first, so that errors carry the user's line numbers;
         // then laid over the shipped job config, so that a key left out takes
         // configs/track.toml's value (its lamp crop, say), not a bare default.
+        let user: toml::Table = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
+        if user.get("robot").and_then(|r| r.get("cell")).and_then(|c| c.get("camera_offset_mm")).is_some() {
+            bail!(
+                "in config {origin}: camera_offset_mm is a [calibration] key (the image centre off the TCP, \
+                 which the robot links apply), not a [robot.cell] one"
+            );
+        }
         let _: JobConfig = toml::from_str(&text).with_context(|| format!("in config {origin}"))?;
         let mut merged: toml::Table = toml::from_str(TRACK_TOML).context("configs/track.toml")?;
-        merge_tables(&mut merged, toml::from_str(&text).with_context(|| format!("in config {origin}"))?);
+        merge_tables(&mut merged, user);
         let mut cfg: JobConfig =
             merged.try_into().with_context(|| format!("in config {origin} (over configs/track.toml)"))?;
         cfg.robot.validate().map_err(|e| anyhow::anyhow!("in config {origin}: {e}"))?;
@@ -1402,6 +1409,7 @@ fn plot_offsets(path: &Path, name: &str, runs: &[&Summary]) -> Result<()> {
   beadtrack calibrate --mm-per-px 0.1 -o calib.toml
   beadtrack calibrate --lines 412:40,205:20 -o calib.toml        paper lines: length_px:length_mm
   beadtrack calibrate --points pts.csv -o calib.toml             u,v,x_mm,y_mm per line
+  beadtrack calibrate --mm-per-px 0.1 --camera-offset 0,45 -o calib.toml   image centre 45 mm off the TCP
 
 Writes a [calibration] section for a job config (--config), or a file of its own.")]
 pub struct CalibrateArgs {
@@ -1414,7 +1422,9 @@ pub struct CalibrateArgs {
     /// Point correspondences, CSV lines u_px,v_px,x_mm,y_mm (a header line is skipped).
     #[arg(long, value_name = "FILE")]
     points: Option<PathBuf>,
-    /// Camera centre offset from the TCP, X,Y in mm.
+    /// Where the image centre lies off the robot's TCP, X,Y mm (X along the
+    /// image columns, Y along its rows, the camera at angle 0). The robot
+    /// links apply it to every pose and move; 0,0 when the TCP is the image centre.
     #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
     camera_offset: Option<String>,
     /// Output file (default: stdout).

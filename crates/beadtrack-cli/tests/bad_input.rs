@@ -37,6 +37,7 @@ fn fixtures(dir: &Path) {
     w("robot-rsi.toml", "[robot.rsi]\npose_element = \"R Ist\"\n");
     w("negative-count.toml", "[median]\nsize = -3\n");
     w("robot-priority.toml", "[robot]\nrealtime_priority = 120\n");
+    w("robot-cell-offset.toml", "[robot.cell]\ncamera_offset_mm = [0.0, 45.0]\n");
     w("hough.toml", "mode = \"straight\"\n[hough]\ntheta_resolution_deg = 1e-9\n");
     // Run directories.
     std::fs::create_dir_all(dir.join("not-a-run")).unwrap();
@@ -123,6 +124,12 @@ const ROWS: &[(&str, &str, &str, i32)] = &[
         "[robot] realtime_priority above 99",
         "track --config {d}/robot-priority.toml --out {d}/c7",
         "realtime_priority = 120: 1 to 99",
+        1,
+    ),
+    (
+        "camera_offset_mm under [robot.cell]",
+        "track --config {d}/robot-cell-offset.toml --out {d}/c8",
+        "camera_offset_mm is a [calibration] key",
         1,
     ),
     // Command-line values.
