@@ -11,6 +11,7 @@ mod measure;
 mod overlay;
 mod plate;
 mod plot;
+mod random;
 mod report;
 mod robot;
 mod sim;
@@ -117,12 +118,22 @@ enum Command {
   beadtrack scenarios                               name, bead shape and what each plate tests
   beadtrack scenarios --show seq2a > my-plate.toml  a starting point for your own plate
   beadtrack track --scenario-file my-plate.toml
+  beadtrack scenarios --random 20 --seed 3 --out plates/   20 random plates as TOML, with index.jsonl
 
 Every key of a scenario file is described in docs/scenarios.md.")]
     Scenarios {
         /// Print this scenario's TOML (a starting point for your own plate).
-        #[arg(long, value_name = "NAME")]
+        #[arg(long, value_name = "NAME", conflicts_with = "random")]
         show: Option<String>,
+        /// Write N random plates (docs/scenarios.md, "Random plates") to --out.
+        #[arg(long, value_name = "N", requires = "out")]
+        random: Option<u64>,
+        /// With --random: the block of plates (the same seed gives the same plates).
+        #[arg(long, value_name = "S", default_value_t = 0, requires = "random")]
+        seed: u64,
+        /// With --random: the folder for the TOML files and index.jsonl.
+        #[arg(long, value_name = "DIR", requires = "random")]
+        out: Option<std::path::PathBuf>,
     },
     /// Render simulated IR frames of a scenario, with their ground truth.
     Render(sim::RenderArgs),
@@ -267,7 +278,8 @@ fn main() -> ExitCode {
             Some(Command::Bench(a)) => bench::run(a),
             Some(Command::Soak(a)) => soak::run(a),
             Some(Command::Convert(a)) => convert::run(a),
-            Some(Command::Scenarios { show }) => sim::list(show),
+            Some(Command::Scenarios { random: Some(n), seed, out: Some(out), .. }) => random::write(n, seed, &out),
+            Some(Command::Scenarios { show, .. }) => sim::list(show),
             Some(Command::Render(a)) => sim::render(a),
             Some(Command::RobotEmulator(a)) => robot::emulate(a),
             Some(Command::Report(a)) => report::run(a),

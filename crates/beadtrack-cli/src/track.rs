@@ -1210,6 +1210,7 @@ fn thesis_mean_mm(scenario: &str) -> Option<f64> {
   beadtrack eval --report                     ... and the HTML report, target/eval/report.html
   beadtrack eval --seeds 10 --scenarios seq1a,seq2a --out target/eval
   beadtrack eval --faults --seeds 3           accuracy under each injected fault (faults.json)
+  beadtrack eval --random 1000 --seed 1       the default tracker on 1000 random plates (random.json)
 
 Prints one row per scenario with the thesis's mean offset beside ours, and
 writes eval.json, eval.csv and an offset-per-image plot per scenario
@@ -1245,6 +1246,16 @@ pub struct EvalArgs {
     /// With --faults: leave out the link faults (real-time runs through the EGM link and its emulator).
     #[arg(long, requires = "faults")]
     pub(crate) no_link: bool,
+    /// Instead of the built-in scenarios, N random plates (docs/scenarios.md,
+    /// "Random plates") with the default tracker: each passes with a mean
+    /// offset <= 0.5 mm, a worst < 2.5 mm, a stop within 2 mm of its bead's
+    /// end and no jump to another bead. Writes random.json and the failing
+    /// plates' scenario files (failures/) to --out.
+    #[arg(long, value_name = "N", conflicts_with_all = ["faults", "scenarios"])]
+    pub(crate) random: Option<u64>,
+    /// With --random: the block of plates (the same seed gives the same plates).
+    #[arg(long, value_name = "S", default_value_t = 0, requires = "random")]
+    pub(crate) seed: u64,
 }
 
 /// The closed-loop runs of an evaluation, `(scenario index, seed, tracker)`
@@ -1274,6 +1285,9 @@ pub fn run_closed_loops(
 pub fn eval(a: EvalArgs) -> Result<ExitCode> {
     if a.faults {
         return crate::faults::eval(&a);
+    }
+    if let Some(n) = a.random {
+        return crate::random::eval(&a, n);
     }
     let cfg = JobConfig::load(a.config.as_deref())?;
     let names: Vec<String> = if a.scenarios.is_empty() {

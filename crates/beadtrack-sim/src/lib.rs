@@ -7,6 +7,7 @@
 //!   [`GroundTruth`] questions (section 5.2's metric);
 //! - [`robot`]: [`SimRobot`], a [`beadtrack_core::RobotLink`] with error and lag;
 //! - [`library`]: the built-in scenarios;
+//! - [`random`]: random plates from one documented distribution, and the score of a run on one (issue #23);
 //! - [`synthetic`]: the benchmark frames of `shared/bench/gen_images.py`.
 //!
 //! ```
@@ -20,6 +21,7 @@
 
 pub mod library;
 pub mod path;
+pub mod random;
 pub mod render;
 pub mod robot;
 pub mod scenario;

@@ -118,6 +118,23 @@ struct BeadConsts {
     wobble_phase: [f64; 4],
     /// Index into `Simulator::gaps` of this bead's first gap, and their number.
     gaps: (usize, usize),
+    /// Brightness along the bead: ± fraction, 1 / period (1/mm), phases (turns).
+    bright_var: f64,
+    inv_bright_period: f64,
+    bright_phase: [f64; 2],
+    /// The crown's offset (fraction of the half width, + right) and the toe asymmetry.
+    crown_offset: f64,
+    toe: f64,
+}
+
+/// A clamp ready to render: centre, axes, half sizes (mm) and level (counts).
+#[derive(Debug, Clone, Copy)]
+struct ClampK {
+    c: Mm,
+    cos: f64,
+    sin: f64,
+    half: [f64; 2],
+    level: f64,
 }
 
 /// Camera pose as a map between image pixels and plate millimetres.
@@ -171,6 +188,9 @@ pub struct Simulator {
     gaps: Vec<[f64; 2]>,
     /// Spatter spots: centre, radius (mm), gain.
     spatter: Vec<(Spot, f64, f64)>,
+    clamps: Vec<ClampK>,
+    /// Dead and hot pixels: index and the count they read.
+    bad_pixels: Vec<(usize, u16)>,
     // Per-frame buffers.
     add: Vec<f32>,
     bead_d: Vec<f32>,
@@ -267,8 +287,32 @@ impl Simulator {
         let (w, h) = (cam.width_px, cam.height_px);
         let lamp = lamp_factors(&sc);
         let mut fp_rng = SmallRng::seed_from_u64(p.surface_seed ^ 0x5eed_f1ed_0000_0001);
-        let fixed_pattern =
+        let mut fixed_pattern: Vec<f32> =
             (0..w * h).map(|_| (cam.fixed_pattern_counts * fp_rng.sample::<f64, _>(StandardNormal)) as f32).collect();
+        // The realism of issue #23 draws from its own generator, so that a
+        // scenario without it renders bit for bit as before.
+        let mut real_rng = SmallRng::seed_from_u64(p.surface_seed ^ 0x23_4ea1_15e0_0023);
+        if cam.column_banding_counts > 0.0 {
+            let band: Vec<f32> = (0..w)
+                .map(|_| (cam.column_banding_counts * real_rng.sample::<f64, _>(StandardNormal)) as f32)
+                .collect();
+            for (i, v) in fixed_pattern.iter_mut().enumerate() {
+                *v += band[i % w];
+            }
+        }
+        let mut bad_pixels = Vec::new();
+        for (fraction, value) in [(cam.dead_pixel_fraction, 0u16), (cam.hot_pixel_fraction, cam.max_count)] {
+            let n = (fraction * (w * h) as f64).round() as usize;
+            bad_pixels.extend((0..n).map(|_| (real_rng.random_range(0..w * h), value)));
+        }
+        let clamps = p
+            .clamps
+            .iter()
+            .map(|c| {
+                let (sin, cos) = c.angle_deg.to_radians().sin_cos();
+                ClampK { c: c.center, cos, sin, half: [0.5 * c.size_mm[0], 0.5 * c.size_mm[1]], level: c.level_counts }
+            })
+            .collect();
         let paths: Vec<BeadPath> = sc.beads.iter().map(|b| b.path.build()).collect();
         let pieces = paths.iter().map(chords).collect();
         let m = cam.mm_per_px;
@@ -288,6 +332,11 @@ impl Simulator {
                 inv_wobble_period: 1.0 / b.edge_wobble_period_mm.max(1e-6),
                 wobble_phase: [rng.random(), rng.random(), rng.random(), rng.random()],
                 gaps: (0, 0),
+                bright_var: b.brightness_variation,
+                inv_bright_period: 1.0 / b.brightness_period_mm.max(1e-6),
+                bright_phase: [real_rng.random(), real_rng.random()],
+                crown_offset: b.crown_offset,
+                toe: b.toe_asymmetry,
             })
             .collect::<Vec<BeadConsts>>();
         let mut gaps = Vec::new();
@@ -310,6 +359,8 @@ impl Simulator {
         }
         Simulator {
             spatter,
+            clamps,
+            bad_pixels,
             bead_k,
             gaps,
             pieces,
@@ -437,7 +488,17 @@ impl Simulator {
                     let t = ((q[0] - s.from[0]) * dir[0] + (q[1] - s.from[1]) * dir[1]) / s.ramp_mm;
                     light *= 1.0 - s.depth * smoothstep(t);
                 }
-                let value = cover * p.level_counts * refl * light + (1.0 - cover) * p.off_plate_counts * light;
+                let mut value = cover * p.level_counts * refl * light + (1.0 - cover) * p.off_plate_counts * light;
+                for c in &self.clamps {
+                    // Inside depth of the rectangle, anti-aliased over a pixel as the plate edge.
+                    let (dx, dy) = (q[0] - c.c[0], q[1] - c.c[1]);
+                    let (a, b) = (c.cos * dx + c.sin * dy, -c.sin * dx + c.cos * dy);
+                    let inside = (c.half[0] - a.abs()).min(c.half[1] - b.abs());
+                    let on = (0.5 + inside / m).clamp(0.0, 1.0);
+                    if on > 0.0 {
+                        value = on * c.level * light + (1.0 - on) * value;
+                    }
+                }
                 img[i] = value as f32;
             }
         }
@@ -453,7 +514,7 @@ impl Simulator {
         // 4× cheaper than a ziggurat normal, and a sensor's noise is not an
         // exact Gaussian either.
         const IH_SCALE: f32 = 1.732_050_8 / 65536.0;
-        let data = self
+        let mut data: Vec<u16> = self
             .img
             .iter()
             .zip(&self.fixed_pattern)
@@ -465,6 +526,9 @@ impl Simulator {
                 ((v + fp + noise * n).clamp(0.0, max) + 0.5) as u16
             })
             .collect();
+        for &(i, v) in &self.bad_pixels {
+            data[i] = v;
+        }
         Frame::from_vec(w, h, data).unwrap_or_else(|_| Frame::filled(w, h, 0))
     }
 
@@ -502,8 +566,25 @@ impl Simulator {
             return 0.0;
         }
         let r = (d_px / half).min(1.0);
-        let crown = (1.0 - r * r).max(0.0).sqrt();
-        let mut v = k.contrast * edge * (0.55 + 0.45 * crown);
+        let contrast = if k.bright_var > 0.0 {
+            let t = s_mm * k.inv_bright_period;
+            let w = 0.6 * self.sin.sin_turns(t + k.bright_phase[0]) + 0.4 * self.sin.sin_turns(2.3 * t + k.bright_phase[1]);
+            k.contrast * (1.0 + k.bright_var * w)
+        } else {
+            k.contrast
+        };
+        let mut v = if k.crown_offset == 0.0 && k.toe == 0.0 {
+            let crown = (1.0 - r * r).max(0.0).sqrt();
+            contrast * edge * (0.55 + 0.45 * crown)
+        } else {
+            // Across the bead, -1 at the left edge to 1 at the right; the
+            // crown peaks at `crown_offset`, the base rises with `toe`.
+            let x = (signed_d_px / half).clamp(-1.0, 1.0);
+            let c = k.crown_offset;
+            let rc = if x >= c { (x - c) / (1.0 - c) } else { (c - x) / (1.0 + c) }.min(1.0);
+            let crown = (1.0 - rc * rc).max(0.0).sqrt();
+            contrast * edge * (0.55 * (1.0 + k.toe * x) + 0.45 * crown)
+        };
         if k.inv_period > 0.0 {
             // Chevron ripples: the solidification front lags at the edges.
             let phase = (s_mm + 0.35 * width * r * r) * k.inv_period;
@@ -745,6 +826,7 @@ fn lamp_factors(sc: &Scenario) -> Vec<f32> {
     let l = &sc.lighting;
     let mut out = vec![1.0f32; w * h];
     if l.lamp_side == LampSide::None || l.lamp_fraction <= 0.0 {
+        vignette(sc, &mut out);
         return out;
     }
     for v in 0..h {
@@ -763,7 +845,25 @@ fn lamp_factors(sc: &Scenario) -> Vec<f32> {
             out[v * w + u] = (1.0 - l.lamp_darkness * smoothstep(t)) as f32;
         }
     }
+    vignette(sc, &mut out);
     out
+}
+
+/// Multiplies the camera's fixed light factors by its vignetting.
+fn vignette(sc: &Scenario, out: &mut [f32]) {
+    let cam = &sc.camera;
+    if cam.vignetting <= 0.0 {
+        return;
+    }
+    let (w, h) = (cam.width_px, cam.height_px);
+    let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
+    let r2max = (cx * cx + cy * cy).max(1e-9);
+    for v in 0..h {
+        for u in 0..w {
+            let (dx, dy) = (u as f64 - cx, v as f64 - cy);
+            out[v * w + u] *= (1.0 - cam.vignetting * (dx * dx + dy * dy) / r2max) as f32;
+        }
+    }
 }
 
 /// Separable Gaussian blur with a replicated border. Written as whole-row

@@ -64,6 +64,25 @@ pub struct Plate {
     /// Specular reflections.
     #[serde(default)]
     pub specular: Specular,
+    /// Clamps or fixtures lying on the plate, hiding what is under them.
+    #[serde(default)]
+    pub clamps: Vec<Clamp>,
+}
+
+/// A clamp or fixture on the plate: a rectangle of its own level that hides
+/// the plate and any bead below it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Clamp {
+    /// Centre (plate mm).
+    pub center: Mm,
+    /// Extent along its own axes, length × width (mm).
+    pub size_mm: [f64; 2],
+    /// Direction of its length, degrees from +x.
+    #[serde(default)]
+    pub angle_deg: f64,
+    /// Camera counts of its top, evenly lit (above or below the plate's level).
+    pub level_counts: f64,
 }
 
 fn default_level() -> f64 {
@@ -160,6 +179,25 @@ pub struct Bead {
     /// and restart): the plate shows through.
     #[serde(default)]
     pub gaps: Vec<Gap>,
+    /// The crown's brightness wanders along the bead by up to ± this
+    /// fraction of `contrast` (0.3 = ±30 %); 0 keeps it even.
+    #[serde(default)]
+    pub brightness_variation: f64,
+    /// Typical length of one such change (mm).
+    #[serde(default = "default_brightness_period")]
+    pub brightness_period_mm: f64,
+    /// The crown's peak lies this fraction of the half width off the axis,
+    /// to the right of travel when positive (−0.6..0.6); the edges stay.
+    #[serde(default)]
+    pub crown_offset: f64,
+    /// One toe brighter than the other: the base of the cross-section rises
+    /// by this fraction from the left toe to the right (−0.6..0.6).
+    #[serde(default)]
+    pub toe_asymmetry: f64,
+}
+
+fn default_brightness_period() -> f64 {
+    40.0
 }
 
 /// A stretch of bead that is missing.
@@ -261,6 +299,15 @@ pub struct Camera {
     pub fixed_pattern_counts: f64,
     /// Largest count (16383 for 14 bits).
     pub max_count: u16,
+    /// Fraction of pixels that read 0 whatever they see (dead pixels).
+    pub dead_pixel_fraction: f64,
+    /// Fraction of pixels that read `max_count` (hot pixels).
+    pub hot_pixel_fraction: f64,
+    /// Column banding: an offset per column, σ (counts), the same in every frame.
+    pub column_banding_counts: f64,
+    /// Vignetting: the light falls by this fraction at the image corners,
+    /// quadratically from the centre (0..0.9).
+    pub vignetting: f64,
 }
 
 impl Default for Camera {
@@ -273,6 +320,10 @@ impl Default for Camera {
             noise_counts: 40.0,
             fixed_pattern_counts: 15.0,
             max_count: 16383,
+            dead_pixel_fraction: 0.0,
+            hot_pixel_fraction: 0.0,
+            column_banding_counts: 0.0,
+            vignetting: 0.0,
         }
     }
 }
@@ -411,6 +462,16 @@ impl Scenario {
             }
         }
         nonneg("plate.machining.period_mm", p.machining.period_mm)?;
+        at_most("plate.clamps (their number)", p.clamps.len() as f64, 64.0)?;
+        for (i, c) in p.clamps.iter().enumerate() {
+            let f = |k: &str| format!("plate.clamps[{i}].{k}");
+            if !(c.center[0].is_finite() && c.center[1].is_finite() && c.angle_deg.is_finite()) {
+                return err(&f("center"), "centre and angle must be finite".into());
+            }
+            pos(&f("size_mm"), c.size_mm[0].min(c.size_mm[1]))?;
+            at_most(&f("size_mm"), c.size_mm[0].max(c.size_mm[1]), 10_000.0)?;
+            nonneg(&f("level_counts"), c.level_counts)?;
+        }
         if p.specular.count > 0 {
             pos("plate.specular.radius_mm", p.specular.radius_mm)?;
         }
@@ -438,6 +499,15 @@ impl Scenario {
             nonneg(&f("spatter_per_100mm"), b.spatter_per_100mm)?;
             at_most(&f("spatter_per_100mm"), b.spatter_per_100mm, 1000.0)?;
             nonneg(&f("spatter_gain"), b.spatter_gain)?;
+            if !(b.brightness_variation.is_finite() && (0.0..=0.9).contains(&b.brightness_variation)) {
+                return err(&f("brightness_variation"), format!("must be in 0..0.9, got {}", b.brightness_variation));
+            }
+            pos(&f("brightness_period_mm"), b.brightness_period_mm)?;
+            for (k, v) in [("crown_offset", b.crown_offset), ("toe_asymmetry", b.toe_asymmetry)] {
+                if !(v.is_finite() && (-0.6..=0.6).contains(&v)) {
+                    return err(&f(k), format!("must be in -0.6..0.6, got {v}"));
+                }
+            }
             let path = b.path.build();
             at_most(&format!("{} (its length, mm)", f("path")), path.length_mm(), 100_000.0)?;
             at_most(&format!("{} (their number)", f("gaps")), b.gaps.len() as f64, 1000.0)?;
@@ -492,6 +562,15 @@ impl Scenario {
         at_most("camera.blur_px", c.blur_px, 50.0)?;
         nonneg("camera.noise_counts", c.noise_counts)?;
         nonneg("camera.fixed_pattern_counts", c.fixed_pattern_counts)?;
+        nonneg("camera.column_banding_counts", c.column_banding_counts)?;
+        for (k, v, max) in [
+            ("camera.dead_pixel_fraction", c.dead_pixel_fraction, 0.1),
+            ("camera.hot_pixel_fraction", c.hot_pixel_fraction, 0.1),
+            ("camera.vignetting", c.vignetting, 0.9),
+        ] {
+            nonneg(k, v)?;
+            at_most(k, v, max)?;
+        }
         let s = &self.start;
         for (k, v) in [("start.x_mm", s.x_mm), ("start.y_mm", s.y_mm), ("start.theta_deg", s.theta_deg)] {
             if !v.is_finite() {

@@ -37,7 +37,7 @@
 
 use beadtrack_core::{BeadDetection, Frame, Move, Point2, Pose};
 use beadtrack_vision::StageImages;
-use beadtrack_vision::centerline::{CenterlineScratch, centerline};
+use beadtrack_vision::ridge::{RidgeChain, RidgeConfig, RidgeScratch, ridge_chains};
 use beadtrack_vision::profile::{FeatureKind, ProfileScratch, features_into, sample_line};
 use serde::{Deserialize, Serialize};
 
@@ -375,6 +375,49 @@ fn multiples(step: f64, limit: f64) -> impl Iterator<Item = f64> {
     (1..=n).map(move |i| i as f64 * step)
 }
 
+/// The frame's ridge chains in order of preference as the bead: strength ×
+/// √length, discounted by distance from the camera over a reach of 1 mm
+/// plus half the chain's width (during a search, a third of the view); a
+/// chain that holds a narrower, parallel chain along its band (a plate strip
+/// around a bead, or the same bead seen blurred) ranks after it.
+fn rank_chains(chains: &[RidgeChain], view: &View, mm_per_px: f64, searching: bool) -> Vec<usize> {
+    let centre = view.centre.sub(view.roi);
+    let outer: Vec<bool> = chains
+        .iter()
+        .map(|a| {
+            chains.iter().any(|b| {
+                b.scale_px < 0.6 * a.scale_px && b.length_px >= 0.4 * a.length_px && {
+                    let inside = b
+                        .points
+                        .iter()
+                        .filter(|p| {
+                            a.nearest(p.point).is_some_and(|(j, d)| {
+                                d <= 0.5 * a.scale_px + 1.0 && a.points[j].normal.dot(p.normal).abs() > 0.8
+                            })
+                        })
+                        .count();
+                    2 * inside >= b.points.len()
+                }
+            })
+        })
+        .collect();
+    let mut scored: Vec<(usize, f64)> = chains
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let d_mm = c.nearest(centre).map_or(f64::INFINITY, |(_, d)| d) * mm_per_px;
+            let reach = if searching { view.w.min(view.h) * mm_per_px / 3.0 } else { 1.0 + 0.5 * c.scale_px * mm_per_px };
+            let mut score = c.strength * c.length_px.sqrt() * (-d_mm / reach).exp();
+            if outer[i] {
+                score *= 1e-3;
+            }
+            (i, score)
+        })
+        .collect();
+    scored.sort_by(|a, b| b.1.total_cmp(&a.1));
+    scored.into_iter().map(|(i, _)| i).collect()
+}
+
 /// A ridge across one slice: (offset mm, width mm, contrast, top, base).
 type Candidate = (f64, f64, f64, f64, f64);
 
@@ -394,7 +437,7 @@ struct ReadBuffers {
 pub struct BeadTracker {
     cfg: BeadConfig,
     calib: Calibration,
-    centerline: CenterlineScratch,
+    ridge: RidgeScratch,
     profile: ProfileScratch,
     line: Vec<f32>,
     /// Per-frame buffers of `read`, reused.
@@ -437,7 +480,7 @@ impl BeadTracker {
         BeadTracker {
             cfg,
             calib,
-            centerline: CenterlineScratch::default(),
+            ridge: RidgeScratch::default(),
             profile: ProfileScratch::default(),
             line: Vec::new(),
             read_buf: ReadBuffers::default(),
@@ -465,8 +508,8 @@ impl BeadTracker {
     /// buffers: a cell that tracks bead after bead reuses one tracker.
     pub fn reset(&mut self) {
         let fresh = BeadTracker::new(self.cfg.clone(), self.calib.clone());
-        let (centerline, profile, line) =
-            (std::mem::take(&mut self.centerline), std::mem::take(&mut self.profile), std::mem::take(&mut self.line));
+        let (ridge, profile, line) =
+            (std::mem::take(&mut self.ridge), std::mem::take(&mut self.profile), std::mem::take(&mut self.line));
         let (read_buf, bufs, mut pending) =
             (std::mem::take(&mut self.read_buf), std::mem::take(&mut self.bufs), std::mem::take(&mut self.pending));
         let mut spare_waypoints = std::mem::take(&mut self.spare_waypoints);
@@ -475,7 +518,7 @@ impl BeadTracker {
         }
         pending.clear();
         *self = BeadTracker {
-            centerline,
+            ridge,
             profile,
             line,
             read_buf,
@@ -619,52 +662,97 @@ impl BeadTracker {
         }
     }
 
-    /// Finds the bead without a prediction: the mask's centreline, confirmed
-    /// by profiles. `prefer` is a heading to keep (a search), else the bead's
-    /// end nearest the border is ahead (the first frame).
+    /// Finds the bead without a prediction (issue #23): the frame's ridge
+    /// chains ([`beadtrack_vision::ridge`]), ranked by strength and nearness
+    /// to the camera, the best confirmed by profiles. `prefer` is a heading
+    /// to keep (a search); without it the first-image rule decides which
+    /// way is ahead.
     fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>, r: &mut Reading) -> Option<Arc> {
-        let line = centerline(&stages.morph, self.cfg.slice_px, 2.0, 2.0, &mut self.centerline);
-        if line.samples.len() < self.cfg.min_samples {
-            return None;
+        let chains = ridge_chains(&stages.median, &RidgeConfig::default(), &mut self.ridge);
+        let order = rank_chains(&chains, view, self.calib.mm_per_px, prefer.is_some());
+        for &i in order.iter().take(3) {
+            if let Some(arc) = self.try_chain(&chains[i], stages, view, prefer, r) {
+                return Some(arc);
+            }
         }
-        let pts: Vec<(Point2, [f64; 2])> =
-            line.samples.iter().map(|s| (s.point.add(view.roi), view.to_mm(s.point.add(view.roi)))).collect();
-        let mask_width = median(line.samples.iter().map(|s| s.width_px * self.calib.mm_per_px).collect());
-        let (a, b) = (pts[0], pts[pts.len() - 1]);
-        let mut heading = (b.1[1] - a.1[1]).atan2(b.1[0] - a.1[0]);
+        None
+    }
+
+    /// A chain as the bead: its heading, an arc fitted near the camera, its
+    /// width measured across it, and profiles along the arc that confirm it.
+    fn try_chain(
+        &mut self,
+        chain: &RidgeChain,
+        stages: &StageImages,
+        view: &View,
+        prefer: Option<f64>,
+        r: &mut Reading,
+    ) -> Option<Arc> {
+        let m = self.calib.mm_per_px;
+        let img = &stages.median;
+        let px: Vec<Point2> = chain.points.iter().map(|p| p.point.add(view.roi)).collect();
+        let mm: Vec<[f64; 2]> = px.iter().map(|&p| view.to_mm(p)).collect();
+        let (i0, _) = chain.nearest(view.centre.sub(view.roi))?;
+        let width_px = self.measure_width(img, chain, i0)?;
+        let width_mm = width_px * m;
+        let (a, b) = (mm[0], mm[mm.len() - 1]);
+        let mut heading = (b[1] - a[1]).atan2(b[0] - a[0]);
         match prefer {
             Some(h) => {
+                // The chain's direction near the camera, turned to agree with h.
+                let (lo, hi) = (i0.saturating_sub(3), (i0 + 3).min(mm.len() - 1));
+                if hi > lo {
+                    heading = (mm[hi][1] - mm[lo][1]).atan2(mm[hi][0] - mm[lo][0]);
+                }
                 if (heading - h).cos() < 0.0 {
                     heading += std::f64::consts::PI;
                 }
             }
             None => {
-                if view.border(a.0) < view.border(b.0) {
+                // The first-image rule (thesis 4.2.3), read from the image: an
+                // end where the bead gives way to plate is a crater (its start
+                // or its end); an end cut by the view's border, the lamp or
+                // the table goes on. Ahead is the end that goes on; with both
+                // cut, the end nearer the border; with both craters, the one
+                // farther from the camera (it started at the other).
+                let mut kind = |k: usize, towards: usize| self.end_kind(img, chain, k, towards, width_px, view);
+                let (a_cut, b_cut) = (kind(0, 1.min(px.len() - 1)), kind(px.len() - 1, px.len().saturating_sub(2)));
+                let a_ahead = match (a_cut, b_cut) {
+                    (true, false) => true,
+                    (false, true) => false,
+                    (true, true) => view.border(px[0]) < view.border(px[px.len() - 1]),
+                    (false, false) => px[0].sub(view.centre).norm() > px[px.len() - 1].sub(view.centre).norm(),
+                };
+                if a_ahead {
                     heading += std::f64::consts::PI;
                 }
             }
         }
-        let here = [view.pose.x_mm, view.pose.y_mm];
-        let nearest = pts
+        // The arc near the camera: the chain within a fraction of the view
+        // of its point nearest the camera (a corner farther on is not fitted).
+        let reach_mm = (0.3 * view.w.min(view.h) * m).max(4.0 * width_mm);
+        let near: Vec<[f64; 2]> = mm
             .iter()
-            .min_by(|p, q| {
-                let d = |x: [f64; 2]| (x[0] - here[0]).hypot(x[1] - here[1]);
-                d(p.1).total_cmp(&d(q.1))
-            })
-            .map(|p| p.1)?;
-        let reference = Arc { origin_mm: nearest, heading_rad: heading, curvature_per_mm: 0.0 };
-        let mm: Vec<[f64; 2]> = pts.iter().map(|p| p.1).collect();
-        let fit = fit_arc(&reference, &mm, 0.0, self.cfg.filter.sample_sigma_mm, self.cfg.curvature_span_mm)?;
+            .copied()
+            .filter(|p| (p[0] - mm[i0][0]).hypot(p[1] - mm[i0][1]) <= reach_mm)
+            .collect();
+        if near.len() < 2 {
+            return None;
+        }
+        let here = [view.pose.x_mm, view.pose.y_mm];
+        let reference = Arc { origin_mm: mm[i0], heading_rad: heading, curvature_per_mm: 0.0 };
+        let fit = fit_arc(&reference, &near, 0.0, self.cfg.filter.sample_sigma_mm.max(0.1 * width_mm), self.cfg.curvature_span_mm)?;
         let arc = reference.shifted(fit.state[0], fit.state[1], fit.state[2]);
         let (s0, _) = arc.locate(here);
         let arc = Arc { origin_mm: arc.point_at(s0), heading_rad: arc.heading_at(s0), ..arc };
-        // The mask's width is the prior until profiles measure it.
+        // The measured width is the prior until profiles learn it.
         let learned = (self.width_mm, self.contrast);
         if !self.width_mm.is_finite() {
-            self.width_mm = mask_width;
+            self.width_mm = width_mm;
             self.contrast = 0.0;
         }
-        self.read(&stages.median, view, &arc, None, 1.5 * self.width_mm.max(mask_width), r);
+        let window = 1.5 * self.width_mm.max(width_mm);
+        self.read(img, view, &arc, None, window, r);
         if r.samples.len() < self.cfg.min_samples {
             (self.width_mm, self.contrast) = learned;
             return None;
@@ -674,6 +762,69 @@ impl BeadTracker {
             self.contrast = median(r.samples.iter().map(|s| s.contrast).collect());
         }
         Some(arc)
+    }
+
+    /// The chain's width across it (px of the median image), measured by
+    /// profiles at up to nine points about point `i0`; `None` if no profile
+    /// shows a ridge.
+    fn measure_width(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize) -> Option<f64> {
+        let n_pts = chain.points.len();
+        let stride = (n_pts / 9).max(1);
+        let guess = chain.scale_px.max(2.0);
+        let step = (guess / 12.0).clamp(0.5, 8.0);
+        let n = ((2.5 * guess) / step + 4.0).ceil() as usize;
+        let mut widths = Vec::with_capacity(9);
+        let first = i0.saturating_sub(4 * stride);
+        for k in (first..n_pts).step_by(stride).take(9) {
+            let p = &chain.points[k];
+            sample_line(img, p.point, p.normal, n, step, &mut self.line);
+            let mut found = Vec::new();
+            features_into(&self.line, guess / step, self.cfg.min_contrast.min(2.0), &mut self.profile, &mut found);
+            if let Some(f) = found
+                .iter()
+                .filter(|f| f.kind == FeatureKind::Ridge)
+                .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()))
+                && (f.position - n as f64).abs() * step <= 0.75 * guess + 2.0
+            {
+                widths.push(f.width * step);
+            }
+        }
+        (!widths.is_empty()).then(|| median(widths))
+    }
+
+    /// Whether the chain's end `k` (its neighbour towards the chain is
+    /// `towards`) is cut (the view's border, or a region that is not plate:
+    /// the lamp, the table) rather than a crater, where the bead gives way
+    /// to plate.
+    fn end_kind(&mut self, img: &Frame<u8>, chain: &RidgeChain, k: usize, towards: usize, width_px: f64, view: &View) -> bool {
+        let p = chain.points[k];
+        let q = chain.points[towards].point;
+        let t = p.point.sub(q);
+        let len = t.norm();
+        if len <= 0.0 {
+            return true;
+        }
+        let t = t.scale(1.0 / len);
+        let at = |s: &mut Self, o: Point2| -> f64 {
+            sample_line(img, o, t, 0, 1.0, &mut s.line);
+            f64::from(s.line[0])
+        };
+        // Past the end, one to two widths on; and beside the bead's last stretch.
+        let w = width_px.max(2.0);
+        let beyond: Vec<f64> = (0..5).map(|i| at(self, p.point.add(t.scale(w * (1.0 + 0.25 * i as f64))))).collect();
+        let back = p.point.sub(t.scale(0.5 * w));
+        let n = p.normal;
+        let top = at(self, back);
+        let side = 0.5 * (at(self, back.add(n.scale(w))) + at(self, back.sub(n.scale(w))));
+        if beyond.iter().any(|v| !v.is_finite()) || !top.is_finite() || !side.is_finite() {
+            return true;
+        }
+        let far = p.point.add(t.scale(2.0 * w)).add(view.roi);
+        if view.border(far) < self.cfg.end_margin_px {
+            return true;
+        }
+        let level = median(beyond);
+        (level - side).abs() > 0.4 * (top - side).abs().max(1.0)
     }
 
     fn stop(&self, d: &mut Decision, reason: StopReason) {

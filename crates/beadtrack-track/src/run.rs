@@ -70,9 +70,6 @@ impl Tracker for ThesisTracker {
 }
 
 impl Tracker for BeadTracker {
-    fn needs_stages(&self) -> bool {
-        self.acquiring()
-    }
     fn needs_detection(&self) -> bool {
         self.acquiring() || self.config().detect_every_frame
     }

@@ -54,6 +54,7 @@ pub mod otsu;
 mod pipeline;
 pub mod profile;
 pub mod rect;
+pub mod ridge;
 pub mod stretch;
 
 pub use config::DetectConfig;

@@ -1,0 +1,179 @@
+//! `beadtrack scenarios --random` and `beadtrack eval --random`: random
+//! plates (issue #23, `beadtrack_sim::random`) written out, or tracked by
+//! the default tracker and scored against their truth.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+use beadtrack_sim::random::{self, PlateScore, RandomPlate};
+use serde::Serialize;
+use serde_json::json;
+
+use crate::track::{EvalArgs, JobConfig, TrackerArg, build_job, run_job, write_run_file};
+
+/// Runs `beadtrack scenarios --random N --seed S --out DIR`.
+pub fn write(n: u64, seed: u64, out: &Path) -> Result<ExitCode> {
+    random::check_count(n)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut index = String::new();
+    for p in random::plates(seed, n) {
+        let file = format!("{}.toml", p.scenario.name);
+        let text = format!(
+            "# Random plate {} of block {seed} (beadtrack scenarios --random): {}\n# Track it with: beadtrack track --scenario-file {file} --seed {}\n{}",
+            p.scenario.name,
+            p.tags.describe(),
+            p.run_seed,
+            toml::to_string(&p.scenario).context("cannot write a random plate as TOML")?
+        );
+        write_run_file(&out.join(&file), text)?;
+        index.push_str(&serde_json::to_string(&json!({ "file": file, "run_seed": p.run_seed, "tags": p.tags }))?);
+        index.push('\n');
+    }
+    write_run_file(&out.join("index.jsonl"), index)?;
+    println!("wrote {n} random plates (block {seed}) and index.jsonl to {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One plate's result.
+#[derive(Debug, Clone, Serialize)]
+struct PlateResult {
+    plate: String,
+    run_seed: u64,
+    images: u64,
+    stop_reason: String,
+    #[serde(flatten)]
+    score: PlateScore,
+    tags: random::PlateTags,
+}
+
+fn run_plate(p: &RandomPlate, cfg: &JobConfig, cancel: &AtomicBool) -> Result<PlateResult> {
+    let mut job = build_job(p.scenario.clone(), cfg, p.run_seed, TrackerArg::Beadtrack)?;
+    let (steps, outcome) = run_job(&mut job, cancel, |_, _, _| Ok(()));
+    let poses: Vec<[f64; 2]> = steps.iter().map(|(_, t)| [t.pose.x_mm, t.pose.y_mm]).collect();
+    let stop = outcome.stop.name().to_string();
+    let score = random::score(job.sim(), &p.tags, &poses, &stop);
+    Ok(PlateResult {
+        plate: p.scenario.name.clone(),
+        run_seed: p.run_seed,
+        images: outcome.frames,
+        stop_reason: stop,
+        score,
+        tags: p.tags.clone(),
+    })
+}
+
+/// Runs `beadtrack eval --random N --seed S`.
+pub fn eval(a: &EvalArgs, n: u64) -> Result<ExitCode> {
+    use rayon::prelude::*;
+    random::check_count(n)?;
+    let cfg = JobConfig::load(a.config.as_deref())?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let plates: Vec<RandomPlate> = random::plates(a.seed, n).collect();
+    let bar = crate::progress(Some(n), "{bar:40} {pos}/{len} random plates  {elapsed_precise}", a.json);
+    let started = std::time::Instant::now();
+    let cancel = AtomicBool::new(false);
+    let results: Vec<PlateResult> = plates
+        .par_iter()
+        .map(|p| {
+            let r = run_plate(p, &cfg, &cancel);
+            bar.inc(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    bar.finish_and_clear();
+    let elapsed_s = started.elapsed().as_secs_f64();
+    let passed = results.iter().filter(|r| r.score.class.is_none()).count();
+    let failures: Vec<_> = results
+        .iter()
+        .filter(|r| r.score.class.is_some())
+        .map(|r| {
+            json!({
+                "plate": r.plate,
+                "class": r.score.class,
+                "mean_offset_mm": r.score.mean_offset_mm,
+                "max_offset_mm": r.score.max_offset_mm,
+                "end_error_mm": r.score.end_error_mm,
+                "stop_reason": r.stop_reason,
+                "description": r.tags.describe(),
+            })
+        })
+        .collect();
+    let rate = passed as f64 / n as f64;
+    let summary = json!({
+        "plates": n,
+        "passed": passed,
+        "success_rate": rate,
+        "seed": a.seed,
+        "failures": failures,
+    });
+    let failed_dir = a.out.join("failures");
+    if failed_dir.exists() {
+        std::fs::remove_dir_all(&failed_dir).with_context(|| format!("cannot clear {}", failed_dir.display()))?;
+    }
+    for (p, r) in plates.iter().zip(&results) {
+        if r.score.class.is_some() {
+            std::fs::create_dir_all(&failed_dir).with_context(|| format!("cannot create {}", failed_dir.display()))?;
+            write_run_file(&failed_dir.join(format!("{}.toml", p.scenario.name)), toml::to_string(&p.scenario)?)?;
+        }
+    }
+    let full = json!({ "summary": summary, "elapsed_s": elapsed_s, "config": cfg, "plates": results });
+    write_run_file(&a.out.join("random.json"), serde_json::to_string_pretty(&full)?)?;
+    if a.json {
+        println!("{summary}");
+        return Ok(ExitCode::SUCCESS);
+    }
+    let mut out = std::io::stdout().lock();
+    writeln!(
+        out,
+        "{n} random plates (block {}), default tracker: {passed} passed ({:.1} %) in {elapsed_s:.0} s",
+        a.seed,
+        100.0 * rate
+    )?;
+    writeln!(out, "a plate passes with mean offset <= 0.5 mm, worst < 2.5 mm, stop within 2 mm of its bead's end, no jump\n")?;
+    let mut by_path: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    for r in &results {
+        let e = by_path.entry(r.tags.path).or_default();
+        e.0 += 1;
+        e.1 += usize::from(r.score.class.is_none());
+    }
+    writeln!(out, "{:<12} {:>6} {:>7}", "path", "plates", "passed")?;
+    for (k, (total, ok)) in &by_path {
+        writeln!(out, "{k:<12} {total:>6} {:>6.1}%", 100.0 * *ok as f64 / *total as f64)?;
+    }
+    let mut classes: BTreeMap<&str, Vec<&PlateResult>> = BTreeMap::new();
+    for r in &results {
+        if let Some(c) = &r.score.class {
+            classes.entry(c.as_str()).or_default().push(r);
+        }
+    }
+    if !classes.is_empty() {
+        writeln!(out, "\nfailures by class (mean / worst / end error in mm):")?;
+    }
+    for (class, rs) in &classes {
+        writeln!(out, "\n{class}: {}", rs.len())?;
+        for r in rs {
+            writeln!(
+                out,
+                "  {}  {:.2} / {:.2} / {:.1}  {} images, {}: {}",
+                r.plate,
+                r.score.mean_offset_mm,
+                r.score.max_offset_mm,
+                r.score.end_error_mm,
+                r.images,
+                r.stop_reason,
+                r.tags.describe()
+            )?;
+        }
+    }
+    writeln!(
+        out,
+        "\nwrote {}/random.json; the failing plates' scenarios are in {}/ (beadtrack track --scenario-file FILE --seed RUN_SEED)",
+        a.out.display(),
+        failed_dir.display()
+    )?;
+    Ok(ExitCode::SUCCESS)
+}
