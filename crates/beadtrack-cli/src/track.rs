@@ -121,11 +121,10 @@ impl TrackerArg {
     /// The detection config this tracker runs with: the job's, with the
     /// beadtrack tracker's own mask flattening.
     pub(crate) fn detect_config(self, cfg: &JobConfig) -> DetectConfig {
-        let mut detect = cfg.detect.clone();
-        if self == TrackerArg::Beadtrack {
-            detect.otsu.flatten_radius_px = cfg.beadtrack.flatten_radius_px;
+        match self {
+            TrackerArg::Thesis => cfg.detect.clone(),
+            TrackerArg::Beadtrack => cfg.beadtrack.detect_config(&cfg.detect),
         }
-        detect
     }
 
     pub(crate) fn build(self, cfg: &JobConfig, calibration: Calibration) -> Box<dyn Tracker + Send> {

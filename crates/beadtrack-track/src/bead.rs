@@ -44,7 +44,20 @@ use serde::{Deserialize, Serialize};
 use crate::calibration::Calibration;
 use crate::decision::{Action, Decision};
 use crate::filter::{Arc, ArcFit, BeadFilter, FilterConfig, FitScratch, fit_arc, fit_arc_into, median_in};
+use crate::shape::{Corner, Track, two_segments};
 use crate::thesis::StopReason;
+
+/// What lies past a bead's last sample along its axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Past {
+    /// The bead gives way to plate at this arc length (its tip): it ends.
+    Tip(f64),
+    /// The view ends, or what follows is darker than plate (a lamp, the
+    /// table, a shadow's edge): the bead may go on, unseen.
+    Occluded,
+    /// Something bright goes on: another bead, a clamp.
+    Bright,
+}
 
 /// Which bead to follow when a profile crosses several.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
@@ -61,11 +74,26 @@ pub enum BeadPolicy {
     Right,
 }
 
+/// The part of the frame the beadtrack tracker reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum BeadCrop {
+    /// The whole frame: a lamp, the table or a clamp in view is read as what
+    /// it is (not plate), on any side.
+    #[default]
+    Full,
+    /// The `[detect.crop]` region, as the thesis's pipeline reads it.
+    Detect,
+}
+
 /// Parameters of the beadtrack tracker. Nothing here depends on the plate:
 /// the bead's width and contrast are learned on the first frames.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct BeadConfig {
+    /// The part of the frame read: `full` (default) or `detect` (the
+    /// `[detect.crop]` region).
+    pub crop: BeadCrop,
     /// Spacing of the profiles along the bead (px).
     pub slice_px: f64,
     /// Look-ahead as a fraction of the shorter image side.
@@ -136,6 +164,7 @@ pub struct BeadConfig {
 impl Default for BeadConfig {
     fn default() -> Self {
         BeadConfig {
+            crop: BeadCrop::Full,
             slice_px: 4.0,
             lookahead_fraction: 0.3,
             window_mm: 2.0,
@@ -168,6 +197,18 @@ impl Default for BeadConfig {
 }
 
 impl BeadConfig {
+    /// The detection config this tracker runs with: `base` read over the
+    /// whole frame (unless `crop = "detect"`), with this tracker's mask
+    /// flattening for the logged detection.
+    pub fn detect_config(&self, base: &beadtrack_vision::DetectConfig) -> beadtrack_vision::DetectConfig {
+        let mut detect = base.clone();
+        if self.crop == BeadCrop::Full {
+            detect.crop = beadtrack_vision::config::CropConfig::default();
+        }
+        detect.otsu.flatten_radius_px = self.flatten_radius_px;
+        detect
+    }
+
     /// Checks every value; the message names the key.
     pub fn validate(&self) -> Result<(), String> {
         let positive = [
@@ -465,6 +506,9 @@ pub struct BeadTracker {
     last_pose: Option<[f64; 2]>,
     /// Where the camera will be once the pending moves land.
     expected: [f64; 2],
+    /// Where the camera's foot has been on the bead, and its last foot point.
+    track: Track,
+    track_foot: Option<[f64; 2]>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -500,6 +544,8 @@ impl BeadTracker {
             pending: std::collections::VecDeque::new(),
             last_pose: None,
             expected: [0.0, 0.0],
+            track: Track::default(),
+            track_foot: None,
         }
     }
 
@@ -513,6 +559,8 @@ impl BeadTracker {
         let (read_buf, bufs, mut pending) =
             (std::mem::take(&mut self.read_buf), std::mem::take(&mut self.bufs), std::mem::take(&mut self.pending));
         let mut spare_waypoints = std::mem::take(&mut self.spare_waypoints);
+        let mut track = std::mem::take(&mut self.track);
+        track.clear();
         if let Some(s) = self.search.take() {
             spare_waypoints = s.waypoints;
         }
@@ -525,6 +573,7 @@ impl BeadTracker {
             bufs,
             pending,
             spare_waypoints,
+            track,
             initial_heading_rad: self.initial_heading_rad,
             ..fresh
         };
@@ -670,6 +719,13 @@ impl BeadTracker {
     fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>, r: &mut Reading) -> Option<Arc> {
         let chains = ridge_chains(&stages.median, &RidgeConfig::default(), &mut self.ridge);
         let order = rank_chains(&chains, view, self.calib.mm_per_px, prefer.is_some());
+        if std::env::var("BT_DEBUG").is_ok() {
+            for &i in order.iter().take(20) {
+                let c = &chains[i];
+                let pts: Vec<[f64; 2]> = c.points.iter().map(|p| [p.point.x + view.roi.x, p.point.y + view.roi.y]).collect();
+                eprintln!("CHAIN {{\"rank\": {i}, \"level\": {}, \"scale\": {:.1}, \"strength\": {:.1}, \"response\": {:.2}, \"len\": {:.0}, \"pts\": {:?}}}", c.level, c.scale_px, c.strength, c.response, c.length_px, pts);
+            }
+        }
         for &i in order.iter().take(3) {
             if let Some(arc) = self.try_chain(&chains[i], stages, view, prefer, r) {
                 return Some(arc);
@@ -697,35 +753,14 @@ impl BeadTracker {
         let width_mm = width_px * m;
         let (a, b) = (mm[0], mm[mm.len() - 1]);
         let mut heading = (b[1] - a[1]).atan2(b[0] - a[0]);
-        match prefer {
-            Some(h) => {
-                // The chain's direction near the camera, turned to agree with h.
-                let (lo, hi) = (i0.saturating_sub(3), (i0 + 3).min(mm.len() - 1));
-                if hi > lo {
-                    heading = (mm[hi][1] - mm[lo][1]).atan2(mm[hi][0] - mm[lo][0]);
-                }
-                if (heading - h).cos() < 0.0 {
-                    heading += std::f64::consts::PI;
-                }
+        if let Some(h) = prefer {
+            // The chain's direction near the camera, turned to agree with h.
+            let (lo, hi) = (i0.saturating_sub(3), (i0 + 3).min(mm.len() - 1));
+            if hi > lo {
+                heading = (mm[hi][1] - mm[lo][1]).atan2(mm[hi][0] - mm[lo][0]);
             }
-            None => {
-                // The first-image rule (thesis 4.2.3), read from the image: an
-                // end where the bead gives way to plate is a crater (its start
-                // or its end); an end cut by the view's border, the lamp or
-                // the table goes on. Ahead is the end that goes on; with both
-                // cut, the end nearer the border; with both craters, the one
-                // farther from the camera (it started at the other).
-                let mut kind = |k: usize, towards: usize| self.end_kind(img, chain, k, towards, width_px, view);
-                let (a_cut, b_cut) = (kind(0, 1.min(px.len() - 1)), kind(px.len() - 1, px.len().saturating_sub(2)));
-                let a_ahead = match (a_cut, b_cut) {
-                    (true, false) => true,
-                    (false, true) => false,
-                    (true, true) => view.border(px[0]) < view.border(px[px.len() - 1]),
-                    (false, false) => px[0].sub(view.centre).norm() > px[px.len() - 1].sub(view.centre).norm(),
-                };
-                if a_ahead {
-                    heading += std::f64::consts::PI;
-                }
+            if (heading - h).cos() < 0.0 {
+                heading += std::f64::consts::PI;
             }
         }
         // The arc near the camera: the chain within a fraction of the view
@@ -757,6 +792,18 @@ impl BeadTracker {
             (self.width_mm, self.contrast) = learned;
             return None;
         }
+        let arc = if prefer.is_none() && self.ahead_is_behind(img, view, &arc, r) {
+            // The first-image rule says the bead goes the other way.
+            let back = Arc { heading_rad: arc.heading_rad + std::f64::consts::PI, curvature_per_mm: -arc.curvature_per_mm, ..arc };
+            self.read(img, view, &back, None, window, r);
+            if r.samples.len() < self.cfg.min_samples {
+                (self.width_mm, self.contrast) = learned;
+                return None;
+            }
+            back
+        } else {
+            arc
+        };
         if !learned.0.is_finite() {
             self.width_mm = median(r.samples.iter().map(|s| s.width_mm).collect());
             self.contrast = median(r.samples.iter().map(|s| s.contrast).collect());
@@ -765,66 +812,91 @@ impl BeadTracker {
     }
 
     /// The chain's width across it (px of the median image), measured by
-    /// profiles at up to nine points about point `i0`; `None` if no profile
-    /// shows a ridge.
+    /// profiles at up to nine points about point `i0`, each read as a ridge
+    /// of a guessed width: the chain's scale tells where the bead is, not
+    /// how wide (a rounded crown is a ridge at every scale below its
+    /// width). A guess too small puts the flanks on the bead and reads a
+    /// narrow crown; a guess large enough puts them on the plate and reads
+    /// the bead between its half-height edges, the same for any larger
+    /// guess. So the guess doubles until the width read stops growing.
+    /// `None` if no profile shows a ridge.
     fn measure_width(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize) -> Option<f64> {
+        let limit = 0.8 * img.width().min(img.height()) as f64;
+        let mut guess = (0.5 * chain.scale_px).max(2.0);
+        let mut last: Option<f64> = None;
+        while guess <= limit {
+            let w = self.width_at_guess(img, chain, i0, guess);
+            match (last, w) {
+                (Some(l), Some(w)) if w <= 1.25 * l => return Some(l.max(w)),
+                (Some(l), None) => return Some(l),
+                (_, w) => last = w.or(last),
+            }
+            guess *= 2.0;
+        }
+        last
+    }
+
+    /// [`BeadTracker::measure_width`] for one guess: the median width of the
+    /// ridges nearest the chain's points (px), `None` if fewer than three.
+    fn width_at_guess(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize, guess: f64) -> Option<f64> {
         let n_pts = chain.points.len();
         let stride = (n_pts / 9).max(1);
-        let guess = chain.scale_px.max(2.0);
         let step = (guess / 12.0).clamp(0.5, 8.0);
         let n = ((2.5 * guess) / step + 4.0).ceil() as usize;
         let mut widths = Vec::with_capacity(9);
+        let mut found = Vec::new();
         let first = i0.saturating_sub(4 * stride);
         for k in (first..n_pts).step_by(stride).take(9) {
             let p = &chain.points[k];
             sample_line(img, p.point, p.normal, n, step, &mut self.line);
-            let mut found = Vec::new();
             features_into(&self.line, guess / step, self.cfg.min_contrast.min(2.0), &mut self.profile, &mut found);
             if let Some(f) = found
                 .iter()
                 .filter(|f| f.kind == FeatureKind::Ridge)
                 .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()))
-                && (f.position - n as f64).abs() * step <= 0.75 * guess + 2.0
+                && (f.position - n as f64).abs() * step <= 0.5 * f.width * step + 2.0
             {
                 widths.push(f.width * step);
             }
         }
-        (!widths.is_empty()).then(|| median(widths))
+        (widths.len() >= 3).then(|| median(widths))
     }
 
-    /// Whether the chain's end `k` (its neighbour towards the chain is
-    /// `towards`) is cut (the view's border, or a region that is not plate:
-    /// the lamp, the table) rather than a crater, where the bead gives way
-    /// to plate.
-    fn end_kind(&mut self, img: &Frame<u8>, chain: &RidgeChain, k: usize, towards: usize, width_px: f64, view: &View) -> bool {
-        let p = chain.points[k];
-        let q = chain.points[towards].point;
-        let t = p.point.sub(q);
-        let len = t.norm();
-        if len <= 0.0 {
-            return true;
-        }
-        let t = t.scale(1.0 / len);
-        let at = |s: &mut Self, o: Point2| -> f64 {
-            sample_line(img, o, t, 0, 1.0, &mut s.line);
-            f64::from(s.line[0])
+    /// The first-image rule (thesis 4.2.3), read from the image: along the
+    /// run of samples through the camera, an end where the bead gives way
+    /// to plate is a crater (its start or its end), an end cut by the view's
+    /// border, the lamp or the table goes on. Ahead is the end that goes on;
+    /// with both cut, the end nearer the border (the thesis's rule); with
+    /// both craters, the one farther from the camera (it started at the
+    /// other). True when that is behind `arc`'s heading.
+    fn ahead_is_behind(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, r: &Reading) -> bool {
+        let m = self.calib.mm_per_px;
+        let mut along: Vec<f64> = r.samples.iter().map(|s| arc.locate(s.mm).0).collect();
+        along.sort_unstable_by(f64::total_cmp);
+        let Some(near) = along.iter().enumerate().min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|(i, _)| i) else {
+            return false;
         };
-        // Past the end, one to two widths on; and beside the bead's last stretch.
-        let w = width_px.max(2.0);
-        let beyond: Vec<f64> = (0..5).map(|i| at(self, p.point.add(t.scale(w * (1.0 + 0.25 * i as f64))))).collect();
-        let back = p.point.sub(t.scale(0.5 * w));
-        let n = p.normal;
-        let top = at(self, back);
-        let side = 0.5 * (at(self, back.add(n.scale(w))) + at(self, back.sub(n.scale(w))));
-        if beyond.iter().any(|v| !v.is_finite()) || !top.is_finite() || !side.is_finite() {
-            return true;
+        let gap = (3.0 * self.cfg.slice_px * m).max(1.5 * self.width_mm);
+        let mut lo = near;
+        while lo > 0 && along[lo] - along[lo - 1] <= gap {
+            lo -= 1;
         }
-        let far = p.point.add(t.scale(2.0 * w)).add(view.roi);
-        if view.border(far) < self.cfg.end_margin_px {
-            return true;
+        let mut hi = near;
+        while hi + 1 < along.len() && along[hi + 1] - along[hi] <= gap {
+            hi += 1;
         }
-        let level = median(beyond);
-        (level - side).abs() > 0.4 * (top - side).abs().max(1.0)
+        let (s_lo, s_hi) = (along[lo], along[hi]);
+        let top = median(r.samples.iter().map(|s| s.top).collect());
+        let base = median(r.samples.iter().map(|s| s.base).collect());
+        let room = self.cfg.end_confirm_mm;
+        let ahead_tip = matches!(self.end_past(img, view, arc, s_hi, 1.0, top, base, room), Past::Tip(_));
+        let behind_tip = matches!(self.end_past(img, view, arc, s_lo, -1.0, top, base, room), Past::Tip(_));
+        match (ahead_tip, behind_tip) {
+            (false, true) => false,
+            (true, false) => true,
+            (false, false) => view.border(view.to_px(arc.point_at(s_lo))) < view.border(view.to_px(arc.point_at(s_hi))),
+            (true, true) => s_lo.abs() > s_hi.abs(),
+        }
     }
 
     fn stop(&self, d: &mut Decision, reason: StopReason) {
@@ -1185,25 +1257,96 @@ impl BeadTracker {
             filter.reorigin(s_here);
         }
         let arc = filter.arc;
-        let s_max = samples.iter().map(|s| arc.locate(s.mm).0).fold(f64::NEG_INFINITY, f64::max);
-        let view_end = r.view_end_mm.map(|p| arc.locate(p).0).unwrap_or(f64::NEG_INFINITY);
-        let end_in_view = view_end - s_max >= self.cfg.end_confirm_mm;
         let lookahead = self.cfg.lookahead_fraction * w.min(h) * m;
-        let end_s = end_in_view.then(|| {
-            let top = Work::median_of(values, samples, |s| s.top);
-            let base = Work::median_of(values, samples, |s| s.base);
-            self.tip(&stages.median, &view, &arc, 0.5 * (top + base), s_max) - self.cfg.end_inset_widths * self.width_mm
-        });
-        // Aim `lookahead` past the camera, never beyond what was seen, and
-        // never over a gap: across one, aim at its far side. At the end, go
-        // to it, even back. (A robot that lags L frames thus advances
-        // lookahead / (L + 1) per frame, and its aim stays on what was seen.)
+        let img = &stages.median;
+        // Where the camera's foot has been: a bead that closes on itself
+        // meets it again ahead.
+        self.record_track(&arc, here);
         along.clear();
         along.extend(samples.iter().map(|s| arc.locate(s.mm).0));
         along.sort_unstable_by(f64::total_cmp);
-        let goal = match end_s {
-            Some(e) => lookahead.min(e),
-            None => {
+        let close_s = self.closing(&arc, samples, w.hypot(h) * m + lookahead);
+        let ahead_end = close_s.unwrap_or(f64::INFINITY);
+        along.retain(|&a| a < ahead_end - 0.5 * self.width_mm);
+        let s_max = along.last().copied().unwrap_or(0.0);
+        if close_s == Some(0.0) {
+            d.rejected.push("back on bead already tracked: the bead closed on itself here");
+            self.filter = Some(filter);
+            let end = arc.point_at(0.0);
+            d.end_estimate_mm = Some(end);
+            return self.stop(d, StopReason::BeadEnd { end_mm: end });
+        }
+        if close_s.is_some() {
+            d.rejected.push("the bead ahead was tracked before: it closes on itself");
+        }
+        let top = Work::median_of(values, samples, |s| s.top);
+        let base = Work::median_of(values, samples, |s| s.base);
+        // A corner among the samples (a moderate turn the profiles still
+        // cross), else what lies past the last sample: the end, a sharp
+        // corner, or a junction.
+        let mut turn = if close_s.is_none() { self.corner_in(&arc, r, points) } else { None };
+        let mut end_s = None;
+        if turn.is_none() {
+            let room = self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
+            match self.end_past(img, &view, &arc, s_max, 1.0, top, base, room) {
+                Past::Occluded => {
+                    if close_s.is_some() {
+                        end_s = close_s;
+                    }
+                }
+                past => match self.branches(img, &view, &arc, s_max, top, base) {
+                    [None, None] => {
+                        if let Past::Tip(t) = past {
+                            end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
+                        } else if close_s.is_some() {
+                            end_s = close_s;
+                        }
+                    }
+                    [Some(c), None] | [None, Some(c)] => {
+                        d.rejected.push_fmt(format_args!("corner: the bead turns by {:.0}°", c.turn_rad.to_degrees()));
+                        turn = Some(c);
+                    }
+                    [Some(l), Some(rt)] => match self.cfg.policy {
+                        BeadPolicy::Left => {
+                            d.rejected.push("junction: policy left takes the left branch");
+                            turn = Some(l);
+                        }
+                        BeadPolicy::Right => {
+                            d.rejected.push("junction: policy right takes the right branch");
+                            turn = Some(rt);
+                        }
+                        BeadPolicy::History | BeadPolicy::Midline => {
+                            d.rejected.push("junction: the bead ends on another bead; policy history stops here");
+                            let at = [0.5 * (l.at_mm[0] + rt.at_mm[0]), 0.5 * (l.at_mm[1] + rt.at_mm[1])];
+                            end_s = Some(arc.locate(at).0);
+                        }
+                    },
+                },
+            }
+        }
+        // Aim `lookahead` past the camera, never beyond what was seen, and
+        // never over a gap: across one, aim at its far side. At the end, go
+        // to it, even back; at a corner, go to it, then turn. (A robot that
+        // lags L frames thus advances lookahead / (L + 1) per frame, and its
+        // aim stays on what was seen.)
+        let mut turned: Option<BeadFilter> = None;
+        let goal = match (end_s, turn) {
+            (Some(e), _) => lookahead.min(e),
+            (None, Some(c)) => {
+                let sc = arc.locate(c.at_mm).0;
+                if sc > self.cfg.min_increment_mm.max(0.25 * self.width_mm) {
+                    lookahead.min(sc)
+                } else {
+                    // At the corner: the bead goes on along the new leg.
+                    let leg = Arc { origin_mm: c.at_mm, heading_rad: c.heading_rad, curvature_per_mm: 0.0 };
+                    let mut f = BeadFilter::new(self.cfg.filter, leg, [0.3 * self.width_mm.max(0.5), 0.1, 0.02]);
+                    let (s_cam, _) = leg.locate(here);
+                    f.reorigin(s_cam);
+                    turned = Some(f);
+                    lookahead.min(c.seen_mm.max(self.cfg.min_increment_mm) - s_cam).max(0.0)
+                }
+            }
+            (None, None) => {
                 let g = lookahead.min(s_max).max(0.0);
                 let near = along.iter().any(|&a| (a - g).abs() <= 1.5 * self.cfg.slice_px * m);
                 match along.iter().find(|&&a| a > g) {
@@ -1212,7 +1355,18 @@ impl BeadTracker {
                 }
             }
         };
-        let target = arc.point_at(goal);
+        let did_turn = turned.is_some();
+        let (filter, arc) = match turned {
+            Some(f) => {
+                let a = f.arc;
+                (f, a)
+            }
+            None => (filter, arc),
+        };
+        let target = match (turn, did_turn) {
+            (Some(c), false) if goal >= arc.locate(c.at_mm).0 - 1e-9 => c.at_mm,
+            _ => arc.point_at(goal),
+        };
         d.end_estimate_mm = end_s.map(|e| arc.point_at(e));
         d.centerline_px.extend(samples.iter().map(|s| s.px));
         d.first_image = self.filter.is_none();
@@ -1252,31 +1406,215 @@ impl BeadTracker {
         self.go(d, &view, target)
     }
 
-    /// Arc length of the bead's tip: where the grey level along the axis
-    /// falls below `level` (half-way between the bead's top and the
-    /// plate), past the last sample.
-    fn tip(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, level: f64, s_max: f64) -> f64 {
+    /// Records the camera's foot on the bead since the last frame.
+    fn record_track(&mut self, arc: &Arc, here: [f64; 2]) {
+        let (s_cam, _) = arc.locate(here);
+        if self.track.is_empty() {
+            self.track = Track::new(0.5 * self.width_mm.max(0.2));
+            self.track.add(arc.point_at(s_cam), self.travelled_mm);
+        } else if let Some(prev) = self.track_foot {
+            let (s_prev, _) = arc.locate(prev);
+            let step = 0.5 * self.track.cell_mm();
+            let n = (((s_cam - s_prev).abs() / step).ceil() as usize).min(400);
+            for k in 0..=n {
+                let s = s_prev + (s_cam - s_prev) * k as f64 / n.max(1) as f64;
+                self.track.add(arc.point_at(s), self.travelled_mm);
+            }
+        }
+        self.track_foot = Some(arc.point_at(s_cam));
+    }
+
+    /// The arc length of the first sample ahead that lies on bead the camera
+    /// passed more than `recent_mm` of travel ago: the bead closes on itself
+    /// there.
+    fn closing(&self, arc: &Arc, samples: &[Sample], recent_mm: f64) -> Option<f64> {
+        if self.travelled_mm <= recent_mm {
+            return None;
+        }
+        let before = self.travelled_mm - recent_mm;
+        // The camera is back on bead it passed: it has closed the loop.
+        if let Some(foot) = self.track_foot
+            && self.track.seen_before(foot, before)
+        {
+            return Some(0.0);
+        }
+        samples
+            .iter()
+            .map(|s| (arc.locate(s.mm).0, s.mm))
+            .filter(|(a, p)| *a > 0.5 * self.width_mm && self.track.seen_before(*p, before))
+            .map(|(a, _)| a)
+            .min_by(f64::total_cmp)
+    }
+
+    /// A corner among the frame's samples (all of them, outliers of one arc
+    /// included) that one arc fits much worse than two lines, not behind
+    /// the camera.
+    fn corner_in(&self, arc: &Arc, r: &Reading, points: &mut Vec<[f64; 2]>) -> Option<Corner> {
+        points.clear();
+        points.extend(r.samples.iter().map(|s| s.mm));
+        let rss: f64 = points.iter().map(|p| arc.locate(*p).1.powi(2)).sum();
+        let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
+        let c = two_segments(points, rss, sigma, 12f64.to_radians(), 4, 0.3)?;
+        (arc.locate(c.at_mm).0 > -(0.25 * self.width_mm).max(0.5)).then_some(c)
+    }
+
+    /// The grey level at `p` (workobject mm), the mean of five samples
+    /// across `normal` within half a bead width; NaN outside the crop.
+    fn level_at(&mut self, img: &Frame<u8>, view: &View, p: [f64; 2], normal: [f64; 2]) -> f64 {
+        let q = view.to_px(p).sub(view.roi);
+        let n = view.dir_px(normal);
+        let step = (0.25 * self.width_mm / self.calib.mm_per_px).max(0.5);
+        sample_line(img, q, n, 2, step, &mut self.line);
+        self.line.iter().map(|&v| f64::from(v)).sum::<f64>() / self.line.len().max(1) as f64
+    }
+
+    /// What lies past arc length `s_last` along `arc`, looking in direction
+    /// `dir` (±1): the bead's tip, where the level on the axis falls below
+    /// half-way between `top` and `base`, with plate past it for `room_mm`;
+    /// or a view that ends or turns dark (occluded), or a level that stays
+    /// up (bright).
+    #[allow(clippy::too_many_arguments)]
+    fn end_past(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        s_last: f64,
+        dir: f64,
+        top: f64,
+        base: f64,
+        room_mm: f64,
+    ) -> Past {
         let m = self.calib.mm_per_px;
+        let w = self.width_mm;
+        let half = 0.5 * (top + base);
+        let contrast = (top - base).abs().max(1.0);
         let step = 0.25 * m;
-        let mut s = s_max - self.width_mm;
+        let mut s = s_last - dir * 0.5 * w;
         let mut last: Option<(f64, f64)> = None;
-        while s < s_max + 3.0 * self.width_mm {
-            let p = view.to_px(arc.point_at(s)).sub(view.roi);
-            sample_line(img, p, Point2::new(1.0, 0.0), 0, 1.0, &mut self.line);
+        let mut tip = None;
+        while (s - s_last) * dir <= 3.0 * w {
+            let p = view.to_px(arc.point_at(s));
+            if view.border(p) < self.cfg.end_margin_px {
+                return Past::Occluded;
+            }
+            sample_line(img, p.sub(view.roi), Point2::new(1.0, 0.0), 0, 1.0, &mut self.line);
             let v = f64::from(self.line[0]);
-            if !v.is_finite() {
+            if let Some((s0, v0)) = last
+                && v0 >= half
+                && v < half
+            {
+                tip = Some(s0 + (s - s0) * (v0 - half) / (v0 - v));
                 break;
             }
-            if let Some((s0, v0)) = last
-                && v0 >= level
-                && v < level
-            {
-                return s0 + (s - s0) * (v0 - level) / (v0 - v);
-            }
             last = Some((s, v));
-            s += step;
+            s += dir * step;
         }
-        s_max
+        let Some(tip) = tip else { return Past::Bright };
+        for k in 1..=4 {
+            let sk = tip + dir * (0.5 * w + room_mm * f64::from(k) / 4.0);
+            let p = arc.point_at(sk);
+            if view.border(view.to_px(p)) < self.cfg.end_margin_px {
+                return Past::Occluded;
+            }
+            let level = self.level_at(img, view, p, arc.normal_at(sk));
+            if !level.is_finite() || level < base - 0.5 * contrast {
+                return Past::Occluded;
+            }
+            if level > base + 0.5 * contrast {
+                return Past::Bright;
+            }
+        }
+        Past::Tip(tip)
+    }
+
+    /// The bead leaving the last sample (arc length `s_last` on `arc`) to
+    /// the left and to the right: straight probes 20 to 110° off the
+    /// heading, each read by profiles across it 1.5 to 5.25 bead widths out
+    /// for a ridge of the learned width and contrast. The best direction
+    /// each side (three in four of the profiles in view a ridge, at least
+    /// three) is a corner where its line meets the heading's.
+    fn branches(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, s_last: f64, top: f64, base: f64) -> [Option<Corner>; 2] {
+        let m = self.calib.mm_per_px;
+        let w = self.width_mm;
+        let at = arc.point_at(s_last);
+        let heading = arc.heading_at(s_last);
+        let tol = self.cfg.width_tolerance;
+        let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
+        let _ = (top, base);
+        let width_px = w / m;
+        let step = (width_px / 12.0).clamp(0.5, 8.0);
+        let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
+        let mut out = [None, None];
+        let mut found = Vec::new();
+        let mut hits: Vec<[f64; 2]> = Vec::new();
+        for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
+            let mut best: Option<(usize, f64, Vec<[f64; 2]>)> = None;
+            for k in 0..=18 {
+                let phi = heading + sign * (20.0 + 5.0 * f64::from(k)).to_radians();
+                let u = [phi.cos(), phi.sin()];
+                let normal = [-u[1], u[0]];
+                let (mut in_view, mut contrast_sum) = (0usize, 0.0);
+                hits.clear();
+                for j in 0..6 {
+                    let dist = (1.5 + 0.75 * f64::from(j)) * w;
+                    let q = [at[0] + dist * u[0], at[1] + dist * u[1]];
+                    let qpx = view.to_px(q);
+                    if view.border(qpx) < self.cfg.end_margin_px + 0.5 * width_px {
+                        continue;
+                    }
+                    in_view += 1;
+                    sample_line(img, qpx.sub(view.roi), view.dir_px(normal), n, step, &mut self.line);
+                    features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, &mut found);
+                    let ridge = found
+                        .iter()
+                        .filter(|f| f.kind == FeatureKind::Ridge)
+                        .filter(|f| {
+                            let wmm = f.width * step * m;
+                            wmm <= w * tol && wmm >= w / tol && f.contrast >= min_contrast
+                        })
+                        .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
+                    if let Some(f) = ridge {
+                        let off = (f.position - n as f64) * step * m;
+                        if off.abs() <= 0.6 * w {
+                            hits.push([q[0] + off * normal[0], q[1] + off * normal[1]]);
+                            contrast_sum += f.contrast;
+                        }
+                    }
+                }
+                let ok = in_view >= 3 && 4 * hits.len() >= 3 * in_view;
+                if ok && best.as_ref().is_none_or(|(h, c, _)| hits.len() > *h || (hits.len() == *h && contrast_sum > *c)) {
+                    best = Some((hits.len(), contrast_sum, hits.clone()));
+                }
+            }
+            if let Some((_, _, pts)) = best {
+                // The branch's line through its hits, away from the bead.
+                let n_pts = pts.len() as f64;
+                let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n_pts, pts.iter().map(|p| p[1]).sum::<f64>() / n_pts];
+                let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+                for p in &pts {
+                    let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+                    sxx += dx * dx;
+                    syy += dy * dy;
+                    sxy += dx * dy;
+                }
+                let ang = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+                let mut u = [ang.cos(), ang.sin()];
+                if u[0] * (c[0] - at[0]) + u[1] * (c[1] - at[1]) < 0.0 {
+                    u = [-u[0], -u[1]];
+                }
+                let t = [heading.cos(), heading.sin()];
+                let den = t[0] * u[1] - t[1] * u[0];
+                if den.abs() > 0.2 {
+                    let a = ((c[0] - at[0]) * u[1] - (c[1] - at[1]) * u[0]) / den;
+                    let corner = [at[0] + a * t[0], at[1] + a * t[1]];
+                    let seen = pts.iter().map(|p| (p[0] - corner[0]) * u[0] + (p[1] - corner[1]) * u[1]).fold(0.0, f64::max);
+                    let turn = (t[0] * u[1] - t[1] * u[0]).atan2(t[0] * u[0] + t[1] * u[1]);
+                    out[side] = Some(Corner { at_mm: corner, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen });
+                }
+            }
+        }
+        out
     }
 }
 

@@ -12,6 +12,8 @@
 //!   bead's predicted axis, tells beads from plate edges, fits an arc with
 //!   outliers out, gates jumps, searches when the bead is lost and stops at
 //!   its end (issue #5);
+//! - [`shape`]: corners inside a frame's samples, and the track seen so far
+//!   (a bead that closes on itself), issue #23;
 //! - [`filter`]: the bead's position, heading and curvature carried from
 //!   frame to frame (a Kalman filter), and the robust arc fit it fuses;
 //! - [`measure`]: the thesis's offset measurement from two marked points
@@ -28,9 +30,10 @@ pub mod faults;
 pub mod filter;
 pub mod measure;
 pub mod run;
+pub mod shape;
 pub mod thesis;
 
-pub use bead::{BeadConfig, BeadPolicy, BeadTracker};
+pub use bead::{BeadConfig, BeadCrop, BeadPolicy, BeadTracker};
 pub use calibration::{Calibration, CalibrationError};
 pub use decision::{Action, Decision, Notes};
 pub use run::Tracker;

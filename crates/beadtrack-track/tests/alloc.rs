@@ -89,9 +89,7 @@ fn tracking_allocates_nothing_per_frame_in_steady_state_with_either_tracker() {
     for name in ["seq1a", "seq2a", "seq3"] {
         let mm_per_px = beadtrack_sim::library::get(name).unwrap().camera.mm_per_px;
         let calib = Calibration::with_scale(mm_per_px);
-        let mut bead_detect = detect.clone();
-        bead_detect.otsu.flatten_radius_px = bead_cfg.flatten_radius_px;
-        let mut detector = Detector::new(bead_detect).unwrap();
+        let mut detector = Detector::new(bead_cfg.detect_config(&detect)).unwrap();
         let mut tracker = BeadTracker::new(bead_cfg.clone(), calib.clone());
         let frames = recorded(name, &mut detector, &mut tracker);
         tracker.reset();

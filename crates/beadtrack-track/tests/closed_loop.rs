@@ -26,9 +26,8 @@ fn run(toml: &str, cfg: BeadConfig, seed: u64) -> (Vec<(Step, beadtrack_sim::Gro
     let mut robot = SimRobot::new(&sc, start, seed);
     // The shipped job config's detection section (crop off the lamp side).
     let job: toml::Table = toml::from_str(include_str!("../../../configs/track.toml")).expect("configs/track.toml");
-    let mut detect: DetectConfig = job["detect"].clone().try_into().expect("[detect]");
-    detect.otsu.flatten_radius_px = cfg.flatten_radius_px;
-    let mut detector = Detector::new(detect).expect("detector");
+    let detect: DetectConfig = job["detect"].clone().try_into().expect("[detect]");
+    let mut detector = Detector::new(cfg.detect_config(&detect)).expect("detector");
     let mut tracker = BeadTracker::new(cfg, Calibration::with_scale(sc.camera.mm_per_px));
     let truth_sim = Simulator::new(sc);
     let mut steps = Vec::new();

@@ -202,7 +202,9 @@ pub fn ridge_chains(img: &Frame<u8>, cfg: &RidgeConfig, scratch: &mut RidgeScrat
     }
     let mut chains = std::mem::take(&mut scratch.chains);
     chains.clear();
-    let min_length = 0.6 * w.min(h) as f64;
+    // A bead that starts at the image centre spans at least half the view;
+    // the coarse levels lose two of their pixels at each border.
+    let min_length = 0.3 * w.min(h) as f64;
     let top = levels.len() - 1;
     let (mut nu_fine, mut nu_level): (Option<f32>, Option<f32>) = (None, None);
     for (k, (level, lw, lh)) in levels.iter().enumerate() {
@@ -390,6 +392,7 @@ fn level_chains(
         }
     }
     s.smooth = smooth;
+    if std::env::var("RIDGE_DEBUG").is_ok() { eprintln!("RIDGE level {k} {w}x{h} passes {passes}: nu {nu} points {} max r {}", s.points.len(), s.strength.iter().fold(0f32, |a, &b| a.max(b)) / nu); }
     // Link, strongest points first.
     s.order.clear();
     s.order.extend(0..s.points.len() as u32);
@@ -468,6 +471,7 @@ fn level_chains(
             })
             .collect();
         let length_px: f64 = points.windows(2).map(|w| w[1].point.sub(w[0].point).norm()).sum();
+        if std::env::var("RIDGE_DEBUG").is_ok() { eprintln!("RIDGE   chain level {k} pts {} len {length_px:.0} at {:?}", points.len(), points[0].point); }
         if length_px < (f64::from(cfg.min_length_widths) * scale).min(min_length_px) || points.len() < 3 {
             continue;
         }
