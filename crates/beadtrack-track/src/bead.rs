@@ -205,6 +205,12 @@ impl BeadConfig {
         if self.crop == BeadCrop::Full {
             detect.crop = beadtrack_vision::config::CropConfig::default();
         }
+        // The thesis's stretch saturates 1 % at each end (MATLAB's
+        // stretchlim): a thin bead on a bright plate is less than 1 % of a
+        // large view and would be clipped flat with the plate's brightest
+        // part. A tenth of a percent still clips dead and hot pixels.
+        detect.stretch.low_fraction = detect.stretch.low_fraction.min(0.001);
+        detect.stretch.high_fraction = detect.stretch.high_fraction.max(0.999);
         detect.otsu.flatten_radius_px = self.flatten_radius_px;
         detect
     }
@@ -298,6 +304,50 @@ pub struct TrackState {
     /// The bead axis point nearest the camera (workobject mm).
     #[serde(default)]
     pub axis_mm: [f64; 2],
+}
+
+/// The run of samples through the camera on the first frame: its ends'
+/// arc lengths and what each is (a crater, where the bead gives way to
+/// plate, or cut by the view's border, the lamp or the table).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RunEnds {
+    s_lo: f64,
+    s_hi: f64,
+    ahead_tip: bool,
+    behind_tip: bool,
+    lo_nearer_border: bool,
+}
+
+impl RunEnds {
+    /// The first-image rule (thesis 4.2.3), read from the image: ahead is
+    /// the end that goes on (is cut); with both cut, the end nearer the
+    /// border (the thesis's rule); with both craters, the one farther from
+    /// the camera (it started at the other). True when that is behind.
+    fn ahead_is_behind(&self) -> bool {
+        match (self.ahead_tip, self.behind_tip) {
+            (false, true) => false,
+            (true, false) => true,
+            (false, false) => self.lo_nearer_border,
+            (true, true) => self.s_lo.abs() > self.s_hi.abs(),
+        }
+    }
+
+    /// Whether, oriented by [`RunEnds::ahead_is_behind`], the run starts at
+    /// a crater under the camera (within 2 mm and a bead width) and goes on
+    /// at least `min_run_mm` and three widths.
+    fn starts_at_camera(&self, width_mm: f64, min_run_mm: f64) -> bool {
+        let (start_tip, start_s) =
+            if self.ahead_is_behind() { (self.ahead_tip, self.s_hi) } else { (self.behind_tip, self.s_lo) };
+        start_tip && start_s.abs() <= 2.0 + width_mm && self.s_hi - self.s_lo >= min_run_mm.max(3.0 * width_mm)
+    }
+}
+
+/// A chain measured across: its width (px), crest and flank levels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Measured {
+    width_px: f64,
+    top: f64,
+    base: f64,
 }
 
 /// One bead sample of a frame.
@@ -417,39 +467,72 @@ fn multiples(step: f64, limit: f64) -> impl Iterator<Item = f64> {
 }
 
 /// The frame's ridge chains in order of preference as the bead: strength ×
-/// √length, discounted by distance from the camera over a reach of 1 mm
-/// plus half the chain's width (during a search, a third of the view); a
-/// chain that holds a narrower, parallel chain along its band (a plate strip
-/// around a bead, or the same bead seen blurred) ranks after it.
-fn rank_chains(chains: &[RidgeChain], view: &View, mm_per_px: f64, searching: bool) -> Vec<usize> {
+/// √length (measured: contrast × √(width × length)), discounted by
+/// distance from the camera over a reach of 1 mm
+/// plus half the chain's width (its measured width in `widths`, else its
+/// scale; during a search, a third of the view). A measured chain that
+/// holds a narrower chain along its band, at most 60° off, over a good part
+/// of that chain (a plate strip between dark table around a bead, the same
+/// bead seen blurred), is a region, not a bead: it ranks after the others.
+fn rank_chains(
+    chains: &[RidgeChain],
+    view: &View,
+    mm_per_px: f64,
+    searching: bool,
+    measured: Option<(&[Option<Measured>], &[f64])>,
+) -> Vec<usize> {
     let centre = view.centre.sub(view.roi);
-    let outer: Vec<bool> = chains
-        .iter()
-        .map(|a| {
-            chains.iter().any(|b| {
-                b.scale_px < 0.6 * a.scale_px && b.length_px >= 0.4 * a.length_px && {
+    let width = |i: usize| measured.and_then(|(w, _)| w[i]).map(|m| m.width_px);
+    let region: Vec<bool> = (0..chains.len())
+        .map(|ia| {
+            let (Some((ms, crests)), Some(wa)) = (measured, width(ia)) else { return false };
+            let Some(ma) = ms[ia] else { return false };
+            let a = &chains[ia];
+            chains.iter().enumerate().any(|(ib, b)| {
+                let wb = width(ib).unwrap_or(b.scale_px);
+                // A bead on it, standing out from its flanks by a good part
+                // of the region's contrast (a wide bead's own crown or its
+                // noise is a faint ridge on it), on its upper half.
+                let b_contrast = ms[ib].map_or(b.contrast, |mb| mb.top - mb.base);
+                let brighter =
+                    b_contrast >= 0.15 * (ma.top - ma.base) && crests[ib] >= 0.5 * (ma.top + ma.base);
+                if std::env::var("BT_DEBUG").is_ok() && brighter && wb < 0.5 * wa { eprintln!("CAND a {ia} b {ib} b_contrast {b_contrast:.1} a {:.1} crest {:.1}", ma.top - ma.base, crests[ib]); }
+                ib != ia && brighter && wb < 0.5 * wa && b.length_px >= 0.3 * a.length_px && {
                     let inside = b
                         .points
                         .iter()
                         .filter(|p| {
-                            a.nearest(p.point).is_some_and(|(j, d)| {
-                                d <= 0.5 * a.scale_px + 1.0 && a.points[j].normal.dot(p.normal).abs() > 0.8
-                            })
+                            a.nearest(p.point)
+                                .is_some_and(|(j, d)| d <= 0.5 * wa && a.points[j].normal.dot(p.normal).abs() > 0.5)
                         })
                         .count();
-                    2 * inside >= b.points.len()
+                    5 * inside >= 2 * b.points.len()
                 }
             })
         })
         .collect();
+    if std::env::var("BT_DEBUG").is_ok() && measured.is_some() {
+        for (i, r) in region.iter().enumerate() {
+            if *r {
+                eprintln!("REGION chain {i}");
+            }
+        }
+    }
     let mut scored: Vec<(usize, f64)> = chains
         .iter()
         .enumerate()
         .map(|(i, c)| {
             let d_mm = c.nearest(centre).map_or(f64::INFINITY, |(_, d)| d) * mm_per_px;
-            let reach = if searching { view.w.min(view.h) * mm_per_px / 3.0 } else { 1.0 + 0.5 * c.scale_px * mm_per_px };
-            let mut score = c.strength * c.length_px.sqrt() * (-d_mm / reach).exp();
-            if outer[i] {
+            let w_px = width(i).unwrap_or(c.scale_px);
+            let reach = if searching { view.w.min(view.h) * mm_per_px / 3.0 } else { 1.0 + 0.5 * w_px * mm_per_px };
+            // Measured, a chain's weight is what a matched filter sees of
+            // it: its contrast over √(width × length).
+            let weight = match measured.and_then(|(ms, _)| ms[i]) {
+                Some(mc) => (mc.top - mc.base).max(0.0) * (mc.width_px * c.length_px).sqrt(),
+                None => c.strength * c.length_px.sqrt(),
+            };
+            let mut score = weight * (-d_mm / reach).exp();
+            if (REGION_RULE && region[i]) || (measured.is_some() && width(i).is_none()) {
                 score *= 1e-3;
             }
             (i, score)
@@ -459,6 +542,7 @@ fn rank_chains(chains: &[RidgeChain], view: &View, mm_per_px: f64, searching: bo
     scored.into_iter().map(|(i, _)| i).collect()
 }
 
+const REGION_RULE: bool = false;
 /// A ridge across one slice: (offset mm, width mm, contrast, top, base).
 type Candidate = (f64, f64, f64, f64, f64);
 
@@ -717,21 +801,72 @@ impl BeadTracker {
     /// to keep (a search); without it the first-image rule decides which
     /// way is ahead.
     fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>, r: &mut Reading) -> Option<Arc> {
-        let chains = ridge_chains(&stages.median, &RidgeConfig::default(), &mut self.ridge);
-        let order = rank_chains(&chains, view, self.calib.mm_per_px, prefer.is_some());
+        let img = &stages.median;
+        let chains = ridge_chains(img, &RidgeConfig::default(), &mut self.ridge);
+        let m = self.calib.mm_per_px;
+        let centre = view.centre.sub(view.roi);
+        // The strongest few near the camera, measured across.
+        let first = rank_chains(&chains, view, m, prefer.is_some(), None);
+        let mut widths = vec![None; chains.len()];
+        for &i in first.iter().take(8) {
+            let (i0, _) = chains[i].nearest(centre)?;
+            widths[i] = self.measure_width(img, &chains[i], i0);
+        }
+        // Every chain's crest level, the median grey level on its points.
+        let crests: Vec<f64> = chains
+            .iter()
+            .map(|c| {
+                median(
+                    c.points
+                        .iter()
+                        .map(|p| {
+                            sample_line(img, p.point, p.normal, 1, 1.0, &mut self.line);
+                            self.line.iter().map(|&v| f64::from(v)).sum::<f64>() / 3.0
+                        })
+                        .collect(),
+                )
+            })
+            .collect();
+        let order = rank_chains(&chains, view, m, prefer.is_some(), Some((&widths, &crests)));
         if std::env::var("BT_DEBUG").is_ok() {
             for &i in order.iter().take(20) {
                 let c = &chains[i];
                 let pts: Vec<[f64; 2]> = c.points.iter().map(|p| [p.point.x + view.roi.x, p.point.y + view.roi.y]).collect();
-                eprintln!("CHAIN {{\"rank\": {i}, \"level\": {}, \"scale\": {:.1}, \"strength\": {:.1}, \"response\": {:.2}, \"len\": {:.0}, \"pts\": {:?}}}", c.level, c.scale_px, c.strength, c.response, c.length_px, pts);
+                let (mw, mt, mb) = widths[i].map_or((-1.0, -1.0, -1.0), |w| (w.width_px, w.top, w.base));
+                eprintln!("CHAIN {{\"rank\": {i}, \"level\": {}, \"scale\": {:.1}, \"width\": {mw:.1}, \"top\": {mt:.1}, \"base\": {mb:.1}, \"strength\": {:.1}, \"response\": {:.2}, \"len\": {:.0}, \"pts\": {:?}}}", c.level, c.scale_px, c.strength, c.response, c.length_px, pts);
             }
         }
-        for &i in order.iter().take(3) {
-            if let Some(arc) = self.try_chain(&chains[i], stages, view, prefer, r) {
-                return Some(arc);
+        if prefer.is_some() {
+            // A search: the first candidate the profiles confirm.
+            for &i in order.iter().take(3) {
+                let Some(w) = widths[i] else { continue };
+                if let Some((arc, _)) = self.try_chain(&chains[i], w.width_px, stages, view, prefer, r) {
+                    return Some(arc);
+                }
+            }
+            return None;
+        }
+        // The first frame: the camera was put at the bead's start. Of the
+        // strongest few candidates the profiles confirm, one whose run of
+        // samples starts at a crater under the camera is the bead; among
+        // those (or, without one, among all) the best read: samples ×
+        // contrast. (A plate strip between dark table, a lamp's edge region
+        // or a clamp's are ridges too, but nothing starts under the camera.)
+        let learned = (self.width_mm, self.contrast);
+        let mut best: Option<(usize, bool, f64)> = None;
+        for &i in order.iter().take(4) {
+            let Some(w) = widths[i] else { continue };
+            let tried = self.try_chain(&chains[i], w.width_px, stages, view, None, r);
+            (self.width_mm, self.contrast) = learned;
+            let Some((_, start)) = tried else { continue };
+            let quality = r.samples.len() as f64 * median(r.samples.iter().map(|s| s.contrast).collect());
+            if best.is_none_or(|(_, b_start, b_q)| (start, quality) > (b_start, b_q)) {
+                best = Some((i, start, quality));
             }
         }
-        None
+        let (i, _, _) = best?;
+        let w = widths[i]?;
+        self.try_chain(&chains[i], w.width_px, stages, view, None, r).map(|(arc, _)| arc)
     }
 
     /// A chain as the bead: its heading, an arc fitted near the camera, its
@@ -739,17 +874,17 @@ impl BeadTracker {
     fn try_chain(
         &mut self,
         chain: &RidgeChain,
+        width_px: f64,
         stages: &StageImages,
         view: &View,
         prefer: Option<f64>,
         r: &mut Reading,
-    ) -> Option<Arc> {
+    ) -> Option<(Arc, bool)> {
         let m = self.calib.mm_per_px;
         let img = &stages.median;
         let px: Vec<Point2> = chain.points.iter().map(|p| p.point.add(view.roi)).collect();
         let mm: Vec<[f64; 2]> = px.iter().map(|&p| view.to_mm(p)).collect();
         let (i0, _) = chain.nearest(view.centre.sub(view.roi))?;
-        let width_px = self.measure_width(img, chain, i0)?;
         let width_mm = width_px * m;
         let (a, b) = (mm[0], mm[mm.len() - 1]);
         let mut heading = (b[1] - a[1]).atan2(b[0] - a[0]);
@@ -792,7 +927,8 @@ impl BeadTracker {
             (self.width_mm, self.contrast) = learned;
             return None;
         }
-        let arc = if prefer.is_none() && self.ahead_is_behind(img, view, &arc, r) {
+        let ends = if prefer.is_none() { Some(self.run_ends(img, view, &arc, r)) } else { None };
+        let arc = if ends.is_some_and(|e| e.ahead_is_behind()) {
             // The first-image rule says the bead goes the other way.
             let back = Arc { heading_rad: arc.heading_rad + std::f64::consts::PI, curvature_per_mm: -arc.curvature_per_mm, ..arc };
             self.read(img, view, &back, None, window, r);
@@ -808,7 +944,8 @@ impl BeadTracker {
             self.width_mm = median(r.samples.iter().map(|s| s.width_mm).collect());
             self.contrast = median(r.samples.iter().map(|s| s.contrast).collect());
         }
-        Some(arc)
+        let starts_here = ends.is_some_and(|e| e.starts_at_camera(self.width_mm, 0.15 * view.w.min(view.h) * m));
+        Some((arc, starts_here))
     }
 
     /// The chain's width across it (px of the median image), measured by
@@ -820,14 +957,16 @@ impl BeadTracker {
     /// the bead between its half-height edges, the same for any larger
     /// guess. So the guess doubles until the width read stops growing.
     /// `None` if no profile shows a ridge.
-    fn measure_width(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize) -> Option<f64> {
+    fn measure_width(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize) -> Option<Measured> {
         let limit = 0.8 * img.width().min(img.height()) as f64;
         let mut guess = (0.5 * chain.scale_px).max(2.0);
-        let mut last: Option<f64> = None;
+        let mut last: Option<Measured> = None;
         while guess <= limit {
             let w = self.width_at_guess(img, chain, i0, guess);
             match (last, w) {
-                (Some(l), Some(w)) if w <= 1.25 * l => return Some(l.max(w)),
+                (Some(l), Some(w)) if w.width_px <= 1.25 * l.width_px => {
+                    return Some(if w.width_px > l.width_px { w } else { l });
+                }
                 (Some(l), None) => return Some(l),
                 (_, w) => last = w.or(last),
             }
@@ -838,12 +977,13 @@ impl BeadTracker {
 
     /// [`BeadTracker::measure_width`] for one guess: the median width of the
     /// ridges nearest the chain's points (px), `None` if fewer than three.
-    fn width_at_guess(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize, guess: f64) -> Option<f64> {
+    fn width_at_guess(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize, guess: f64) -> Option<Measured> {
         let n_pts = chain.points.len();
         let stride = (n_pts / 9).max(1);
         let step = (guess / 12.0).clamp(0.5, 8.0);
         let n = ((2.5 * guess) / step + 4.0).ceil() as usize;
         let mut widths = Vec::with_capacity(9);
+        let (mut tops, mut bases) = (Vec::with_capacity(9), Vec::with_capacity(9));
         let mut found = Vec::new();
         let first = i0.saturating_sub(4 * stride);
         for k in (first..n_pts).step_by(stride).take(9) {
@@ -857,25 +997,20 @@ impl BeadTracker {
                 && (f.position - n as f64).abs() * step <= 0.5 * f.width * step + 2.0
             {
                 widths.push(f.width * step);
+                tops.push(f.top);
+                bases.push(f.base);
             }
         }
-        (widths.len() >= 3).then(|| median(widths))
+        (widths.len() >= 3).then(|| Measured { width_px: median(widths), top: median(tops), base: median(bases) })
     }
 
-    /// The first-image rule (thesis 4.2.3), read from the image: along the
-    /// run of samples through the camera, an end where the bead gives way
-    /// to plate is a crater (its start or its end), an end cut by the view's
-    /// border, the lamp or the table goes on. Ahead is the end that goes on;
-    /// with both cut, the end nearer the border (the thesis's rule); with
-    /// both craters, the one farther from the camera (it started at the
-    /// other). True when that is behind `arc`'s heading.
-    fn ahead_is_behind(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, r: &Reading) -> bool {
+    /// The run of samples through the camera along `arc`, and what each of
+    /// its ends is: a crater, where the bead gives way to plate, or cut.
+    fn run_ends(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, r: &Reading) -> RunEnds {
         let m = self.calib.mm_per_px;
         let mut along: Vec<f64> = r.samples.iter().map(|s| arc.locate(s.mm).0).collect();
         along.sort_unstable_by(f64::total_cmp);
-        let Some(near) = along.iter().enumerate().min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map(|(i, _)| i) else {
-            return false;
-        };
+        let near = along.iter().enumerate().min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map_or(0, |(i, _)| i);
         let gap = (3.0 * self.cfg.slice_px * m).max(1.5 * self.width_mm);
         let mut lo = near;
         while lo > 0 && along[lo] - along[lo - 1] <= gap {
@@ -885,18 +1020,14 @@ impl BeadTracker {
         while hi + 1 < along.len() && along[hi + 1] - along[hi] <= gap {
             hi += 1;
         }
-        let (s_lo, s_hi) = (along[lo], along[hi]);
+        let (s_lo, s_hi) = (along.get(lo).copied().unwrap_or(0.0), along.get(hi).copied().unwrap_or(0.0));
         let top = median(r.samples.iter().map(|s| s.top).collect());
         let base = median(r.samples.iter().map(|s| s.base).collect());
         let room = self.cfg.end_confirm_mm;
         let ahead_tip = matches!(self.end_past(img, view, arc, s_hi, 1.0, top, base, room), Past::Tip(_));
         let behind_tip = matches!(self.end_past(img, view, arc, s_lo, -1.0, top, base, room), Past::Tip(_));
-        match (ahead_tip, behind_tip) {
-            (false, true) => false,
-            (true, false) => true,
-            (false, false) => view.border(view.to_px(arc.point_at(s_lo))) < view.border(view.to_px(arc.point_at(s_hi))),
-            (true, true) => s_lo.abs() > s_hi.abs(),
-        }
+        let border = |s: f64| view.border(view.to_px(arc.point_at(s)));
+        RunEnds { s_lo, s_hi, ahead_tip, behind_tip, lo_nearer_border: border(s_lo) < border(s_hi) }
     }
 
     fn stop(&self, d: &mut Decision, reason: StopReason) {
@@ -1511,6 +1642,9 @@ impl BeadTracker {
             s += dir * step;
         }
         let Some(tip) = tip else { return Past::Bright };
+        // Past the tip, plate at least half the way (a spatter or specular
+        // spot may lie there); darker for half of it is an occluder.
+        let (mut plate, mut dark) = (0, 0);
         for k in 1..=4 {
             let sk = tip + dir * (0.5 * w + room_mm * f64::from(k) / 4.0);
             let p = arc.point_at(sk);
@@ -1519,13 +1653,18 @@ impl BeadTracker {
             }
             let level = self.level_at(img, view, p, arc.normal_at(sk));
             if !level.is_finite() || level < base - 0.5 * contrast {
-                return Past::Occluded;
-            }
-            if level > base + 0.5 * contrast {
-                return Past::Bright;
+                dark += 1;
+            } else if level <= base + 0.5 * contrast {
+                plate += 1;
             }
         }
-        Past::Tip(tip)
+        if dark >= 2 {
+            Past::Occluded
+        } else if plate >= 2 {
+            Past::Tip(tip)
+        } else {
+            Past::Bright
+        }
     }
 
     /// The bead leaving the last sample (arc length `s_last` on `arc`) to
@@ -1541,7 +1680,10 @@ impl BeadTracker {
         let heading = arc.heading_at(s_last);
         let tol = self.cfg.width_tolerance;
         let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
-        let _ = (top, base);
+        // A branch of this bead has its levels: its crest near the bead's,
+        // its flanks on the same plate (a plate's corner between a dark
+        // table and a lamp is a ridge too, at other levels).
+        let level_tol = 0.6 * (top - base).abs().max(2.0);
         let width_px = w / m;
         let step = (width_px / 12.0).clamp(0.5, 8.0);
         let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
@@ -1571,7 +1713,11 @@ impl BeadTracker {
                         .filter(|f| f.kind == FeatureKind::Ridge)
                         .filter(|f| {
                             let wmm = f.width * step * m;
-                            wmm <= w * tol && wmm >= w / tol && f.contrast >= min_contrast
+                            wmm <= w * tol
+                                && wmm >= w / tol
+                                && f.contrast >= min_contrast
+                                && (f.top - top).abs() <= level_tol
+                                && (f.base - base).abs() <= level_tol
                         })
                         .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
                     if let Some(f) = ridge {
