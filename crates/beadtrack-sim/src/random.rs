@@ -316,7 +316,14 @@ fn draw_path(rng: &mut SmallRng, width_mm: f64, view_mm: f64, axis_aligned: bool
 }
 
 /// A bead's cross-section and surface, for a bead `width_mm` wide.
-fn draw_bead(rng: &mut SmallRng, path: PathSpec, width_mm: f64, width_range: [f64; 2], contrast: f64) -> Bead {
+fn draw_bead(
+    rng: &mut SmallRng,
+    path: PathSpec,
+    width_mm: f64,
+    width_range: [f64; 2],
+    contrast: f64,
+    view_mm: f64,
+) -> Bead {
     let length = path.build().length_mm();
     let end_width_mm = rng.random_bool(0.3).then(|| (width_mm * uniform(rng, 0.6, 1.6)).clamp(width_range[0], width_range[1]));
     let narrow = width_mm.min(end_width_mm.unwrap_or(width_mm));
@@ -324,8 +331,13 @@ fn draw_bead(rng: &mut SmallRng, path: PathSpec, width_mm: f64, width_range: [f6
     if rng.random_bool(0.2) && length > 40.0 {
         let n = rng.random_range(1..=2usize);
         let mut at = uniform(rng, 0.15 * length, 0.5 * length).max(10.0);
+        // A gap the camera sees across from its start: at most a third of
+        // the view's shorter side (and 15 mm). A longer one looks like the
+        // bead's end in every frame; only a blind probe past every end
+        // could find what follows.
+        let longest = (view_mm / 3.0).min(15.0);
         for _ in 0..n {
-            let len = uniform(rng, 1.0, 15.0);
+            let len = uniform(rng, 1.0, longest.max(1.0));
             if at + len > 0.85 * length || at + len > length - 10.0 {
                 break;
             }
@@ -500,7 +512,7 @@ pub fn plate(seed: u64, index: u64) -> RandomPlate {
     let banding = if rng.random_bool(0.3) { uniform(&mut rng, 0.0, 30.0) } else { 0.0 };
     let (mut contrast, mut noise, mut shadow_depth) = (0.2, 40.0, 0.0);
     let has_shadow = rng.random_bool(0.3);
-    let mut bead = draw_bead(&mut rng, drawn.spec.clone(), w0, width_range, 0.2);
+    let mut bead = draw_bead(&mut rng, drawn.spec.clone(), w0, width_range, 0.2, view_mm);
     let narrow_px = w0.min(bead.end_width_mm.unwrap_or(w0)) / m;
     let blur_gain = if blur > 0.05 { erf(narrow_px / (2.0 * std::f64::consts::SQRT_2 * blur)) } else { 1.0 };
     let mut cnr = 0.0;
@@ -539,7 +551,7 @@ pub fn plate(seed: u64, index: u64) -> RandomPlate {
             let brighter = kind == "crossing" && rng.random_bool(0.5);
             let c1 = if brighter { (contrast * uniform(&mut rng, 1.0, 1.5)).min(0.5) } else { uniform(&mut rng, 0.05, 0.35).max(contrast * 0.7) };
             let w1 = if kind == "crossing" && rng.random_bool(0.5) { (w1.max(w0) * uniform(&mut rng, 1.0, 2.0)).min(width_range[1]) } else { w1 };
-            let mut b = draw_bead(&mut rng, spec, w1, width_range, c1);
+            let mut b = draw_bead(&mut rng, spec, w1, width_range, c1, view_mm);
             b.gaps.clear();
             beads.push(b);
             second = Some(kind);

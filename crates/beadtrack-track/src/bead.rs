@@ -668,7 +668,12 @@ impl BeadTracker {
     fn beyond_frontier(&self, arc: &Arc, r: &Reading) -> bool {
         let Some(frontier) = self.search.as_ref().map(|s| s.frontier) else { return true };
         let (s_front, _) = arc.locate(frontier);
-        r.samples.iter().any(|s| arc.locate(s.mm).0 > s_front + self.cfg.end_confirm_mm)
+        // Bead the camera has passed before is not a way on either (a bead
+        // that closes on itself, found again past its end).
+        let before = self.travelled_mm - 2.0 * self.cfg.end_confirm_mm;
+        r.samples
+            .iter()
+            .any(|s| arc.locate(s.mm).0 > s_front + self.cfg.end_confirm_mm && !self.track.seen_before(s.mm, before))
     }
 
     /// Sets the direction of travel on the first frame (degrees in the
@@ -1417,12 +1422,16 @@ impl BeadTracker {
         // corner, or a junction.
         let mut turn = if close_s.is_none() { self.corner_in(&arc, r, points) } else { None };
         let mut end_s = None;
+        // An end at a junction or where the bead closes on itself is final:
+        // no probe past it for more of this bead.
+        let mut end_is_final = false;
         if turn.is_none() {
             let room = self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
             match self.end_past(img, &view, &arc, s_max, 1.0, top, base, room) {
                 Past::Occluded => {
                     if close_s.is_some() {
                         end_s = close_s;
+                        end_is_final = true;
                     }
                 }
                 past => match self.branches(img, &view, &arc, s_max, top, base) {
@@ -1431,6 +1440,7 @@ impl BeadTracker {
                             end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
                         } else if close_s.is_some() {
                             end_s = close_s;
+                            end_is_final = true;
                         }
                     }
                     [Some(c), None] | [None, Some(c)] => {
@@ -1450,6 +1460,7 @@ impl BeadTracker {
                             d.rejected.push("junction: the bead ends on another bead; policy history stops here");
                             let at = [0.5 * (l.at_mm[0] + rt.at_mm[0]), 0.5 * (l.at_mm[1] + rt.at_mm[1])];
                             end_s = Some(arc.locate(at).0);
+                            end_is_final = true;
                         }
                     },
                 },
@@ -1517,7 +1528,7 @@ impl BeadTracker {
                 return;
             }
             return match d.end_estimate_mm {
-                Some(e) if self.cfg.end_probe_mm > 0.0 => {
+                Some(e) if self.cfg.end_probe_mm > 0.0 && !end_is_final => {
                     // Probe past the end, then come back to it.
                     let step = self.search_step(&view).min(self.cfg.end_probe_mm);
                     let (s_end, _) = arc.locate(e);
