@@ -53,8 +53,9 @@ enum Past {
     /// The bead gives way to plate at this arc length (its tip): it ends.
     Tip(f64),
     /// The view ends, or what follows is darker than plate (a lamp, the
-    /// table, a shadow's edge): the bead may go on, unseen.
-    Occluded,
+    /// table, a shadow's edge): the bead may go on, unseen. With the tip
+    /// where the bead gave way to the dark, when there is one.
+    Occluded(Option<f64>),
     /// Something bright goes on: another bead, a clamp.
     Bright,
 }
@@ -342,6 +343,26 @@ impl RunEnds {
     }
 }
 
+/// Keeps, of the sorted arc lengths `along`, those in runs of at least
+/// `min_run` whose neighbours are at most `gap` apart.
+fn keep_runs(along: &mut Vec<f64>, gap: f64, min_run: usize) {
+    let n = along.len();
+    let mut keep = 0;
+    let mut start = 0;
+    for i in 0..=n {
+        if i == n || (i > start && along[i] - along[i - 1] > gap) {
+            if i - start >= min_run {
+                for k in start..i {
+                    along[keep] = along[k];
+                    keep += 1;
+                }
+            }
+            start = i;
+        }
+    }
+    along.truncate(keep);
+}
+
 /// A chain measured across: its width (px), crest and flank levels.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Measured {
@@ -593,6 +614,10 @@ pub struct BeadTracker {
     /// Where the camera's foot has been on the bead, and its last foot point.
     track: Track,
     track_foot: Option<[f64; 2]>,
+    /// The last tip seen where the bead gave way to something dark, and the
+    /// travel then: a fixed occluder (a plate edge) or one that moves with
+    /// the camera (the lamp).
+    occluded_tip: Option<([f64; 2], f64)>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -630,6 +655,7 @@ impl BeadTracker {
             expected: [0.0, 0.0],
             track: Track::default(),
             track_foot: None,
+            occluded_tip: None,
         }
     }
 
@@ -1395,6 +1421,13 @@ impl BeadTracker {
         let arc = filter.arc;
         let lookahead = self.cfg.lookahead_fraction * w.min(h) * m;
         let img = &stages.median;
+        if std::env::var("BT_DEBUG").is_ok() {
+            for sm in r.samples.iter() {
+                let (a, l) = arc.locate(sm.mm);
+                eprintln!("SAMPLE frame {} s {a:.2} lat {l:.2} w {:.2} c {:.1} top {:.1} base {:.1}", self.images, sm.width_mm, sm.contrast, sm.top, sm.base);
+            }
+            eprintln!("LEARNED frame {} w {:.2} c {:.1}", self.images, self.width_mm, self.contrast);
+        }
         // Where the camera's foot has been: a bead that closes on itself
         // meets it again ahead.
         self.record_track(&arc, here);
@@ -1404,6 +1437,10 @@ impl BeadTracker {
         let close_s = self.closing(&arc, samples, w.hypot(h) * m + lookahead);
         let ahead_end = close_s.unwrap_or(f64::INFINITY);
         along.retain(|&a| a < ahead_end - 0.5 * self.width_mm);
+        // The bead is runs of samples a slice or two apart; a sample alone
+        // (or two) is noise that happens to lie on the axis, as past the
+        // bead's end on a noisy table.
+        keep_runs(along, 2.5 * self.cfg.slice_px * m, 4);
         let s_max = along.last().copied().unwrap_or(0.0);
         if close_s == Some(0.0) {
             d.rejected.push("back on bead already tracked: the bead closed on itself here");
@@ -1428,10 +1465,26 @@ impl BeadTracker {
         if turn.is_none() {
             let room = self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
             match self.end_past(img, &view, &arc, s_max, 1.0, top, base, room) {
-                Past::Occluded => {
+                Past::Occluded(tip) => {
                     if close_s.is_some() {
                         end_s = close_s;
                         end_is_final = true;
+                    } else if let Some(t) = tip {
+                        // Dark past the tip: a lamp moves with the camera, a
+                        // plate edge or clamp stays on the plate. One that
+                        // stayed put while the camera came nearer ends the bead.
+                        let p = arc.point_at(t);
+                        let fixed = self.occluded_tip.is_some_and(|(q, travel)| {
+                            (p[0] - q[0]).hypot(p[1] - q[1]) <= (0.25 * self.width_mm).max(0.5)
+                                && self.travelled_mm - travel >= 1.0
+                        });
+                        if fixed {
+                            d.rejected.push("the bead runs into the plate's edge (or a clamp): it ends there");
+                            end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
+                            end_is_final = true;
+                        } else if self.occluded_tip.is_none_or(|(q, _)| (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5)) {
+                            self.occluded_tip = Some((p, self.travelled_mm));
+                        }
                     }
                 }
                 past => match self.branches(img, &view, &arc, s_max, top, base) {
@@ -1472,6 +1525,13 @@ impl BeadTracker {
         // lags L frames thus advances lookahead / (L + 1) per frame, and its
         // aim stays on what was seen.)
         let mut turned: Option<BeadFilter> = None;
+        // On a curve, at most a third of its radius a step: the heading
+        // changes by under 20° between frames, and the arc predicts the next.
+        let lookahead = if arc.curvature_per_mm.abs() > 1e-9 {
+            lookahead.min((0.35 / arc.curvature_per_mm.abs()).max(4.0 * self.cfg.min_increment_mm))
+        } else {
+            lookahead
+        };
         let goal = match (end_s, turn) {
             (Some(e), _) => lookahead.min(e),
             (None, Some(c)) => {
@@ -1638,7 +1698,7 @@ impl BeadTracker {
         while (s - s_last) * dir <= 3.0 * w {
             let p = view.to_px(arc.point_at(s));
             if view.border(p) < self.cfg.end_margin_px {
-                return Past::Occluded;
+                return Past::Occluded(None);
             }
             sample_line(img, p.sub(view.roi), Point2::new(1.0, 0.0), 0, 1.0, &mut self.line);
             let v = f64::from(self.line[0]);
@@ -1660,7 +1720,7 @@ impl BeadTracker {
             let sk = tip + dir * (0.5 * w + room_mm * f64::from(k) / 4.0);
             let p = arc.point_at(sk);
             if view.border(view.to_px(p)) < self.cfg.end_margin_px {
-                return Past::Occluded;
+                return Past::Occluded(None);
             }
             let level = self.level_at(img, view, p, arc.normal_at(sk));
             if !level.is_finite() || level < base - 0.5 * contrast {
@@ -1670,7 +1730,7 @@ impl BeadTracker {
             }
         }
         if dark >= 2 {
-            Past::Occluded
+            Past::Occluded(Some(tip))
         } else if plate >= 2 {
             Past::Tip(tip)
         } else {
