@@ -1464,7 +1464,11 @@ impl BeadTracker {
         let mut end_is_final = false;
         if turn.is_none() {
             let room = self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
-            match self.end_past(img, &view, &arc, s_max, 1.0, top, base, room) {
+            let past_seen = self.end_past(img, &view, &arc, s_max, 1.0, top, base, room);
+            if std::env::var("BT_DEBUG").is_ok() {
+                eprintln!("PAST frame {} {past_seen:?} top {top:.1} base {base:.1}", self.images);
+            }
+            match past_seen {
                 Past::Occluded(tip) => {
                     if close_s.is_some() {
                         end_s = close_s;
@@ -1557,6 +1561,9 @@ impl BeadTracker {
                 }
             }
         };
+        if std::env::var("BT_DEBUG").is_ok() {
+            eprintln!("ENDSTATE frame {} s_max {s_max:.2} end_s {end_s:?} final {end_is_final} turn {:?} goal {goal:.2} lookahead {lookahead:.2} close {close_s:?} along {}", self.images, turn.map(|c| (c.at_mm, c.heading_rad.to_degrees())), along.len());
+        }
         let did_turn = turned.is_some();
         let (filter, arc) = match turned {
             Some(f) => {
@@ -1689,25 +1696,55 @@ impl BeadTracker {
     ) -> Past {
         let m = self.calib.mm_per_px;
         let w = self.width_mm;
-        let half = 0.5 * (top + base);
         let contrast = (top - base).abs().max(1.0);
-        let step = 0.25 * m;
+        let step = (0.25 * m).max(0.05 * w);
+        // The level on the axis, across its middle fifth: the crown, its
+        // ripples averaged along a stretch, not a profile's brightest sample.
+        let axis = |me: &mut Self, s: f64| -> Option<f64> {
+            let p = arc.point_at(s);
+            if view.border(view.to_px(p)) < me.cfg.end_margin_px {
+                return None;
+            }
+            let q = view.to_px(p).sub(view.roi);
+            let n = view.dir_px(arc.normal_at(s));
+            sample_line(img, q, n, 1, (0.2 * w / m).max(0.5), &mut me.line);
+            Some(me.line.iter().map(|&v| f64::from(v)).sum::<f64>() / me.line.len().max(1) as f64)
+        };
+        let mut crown = Vec::new();
+        let mut k = 0.0;
+        while k <= 1.5 * w {
+            if let Some(v) = axis(self, s_last - dir * k) {
+                crown.push(v);
+            }
+            k += 2.0 * step;
+        }
+        let top_axis = if crown.is_empty() { top } else { median(crown) };
+        let half = 0.5 * (top_axis.max(base + 0.5 * contrast) + base);
+        // The tip: the first fall below half-way that stays below for a
+        // fifth of a width (a ripple's trough or a pore does not).
+        let stay = (0.2 * w).max(2.0 * step);
         let mut s = s_last - dir * 0.5 * w;
         let mut last: Option<(f64, f64)> = None;
         let mut tip = None;
+        let mut below_since: Option<(f64, f64)> = None;
         while (s - s_last) * dir <= 3.0 * w {
-            let p = view.to_px(arc.point_at(s));
-            if view.border(p) < self.cfg.end_margin_px {
-                return Past::Occluded(None);
-            }
-            sample_line(img, p.sub(view.roi), Point2::new(1.0, 0.0), 0, 1.0, &mut self.line);
-            let v = f64::from(self.line[0]);
-            if let Some((s0, v0)) = last
-                && v0 >= half
-                && v < half
-            {
-                tip = Some(s0 + (s - s0) * (v0 - half) / (v0 - v));
-                break;
+            let Some(v) = axis(self, s) else { return Past::Occluded(None) };
+            if v < half {
+                if below_since.is_none() {
+                    let at = match last {
+                        Some((s0, v0)) if v0 > v => s0 + (s - s0) * (v0 - half) / (v0 - v),
+                        _ => s,
+                    };
+                    below_since = Some((s, at));
+                }
+                if let Some((from, at)) = below_since
+                    && (s - from) * dir >= stay
+                {
+                    tip = Some(at);
+                    break;
+                }
+            } else {
+                below_since = None;
             }
             last = Some((s, v));
             s += dir * step;
