@@ -614,6 +614,8 @@ pub struct BeadTracker {
     /// Where the camera's foot has been on the bead, and its last foot point.
     track: Track,
     track_foot: Option<[f64; 2]>,
+    /// The camera's foot's advance along the bead since the start (mm).
+    progress_mm: f64,
     /// The last tip seen where the bead gave way to something dark, and the
     /// travel then: a fixed occluder (a plate edge) or one that moves with
     /// the camera (the lamp).
@@ -655,6 +657,7 @@ impl BeadTracker {
             expected: [0.0, 0.0],
             track: Track::default(),
             track_foot: None,
+            progress_mm: 0.0,
             occluded_tip: None,
         }
     }
@@ -696,7 +699,7 @@ impl BeadTracker {
         let (s_front, _) = arc.locate(frontier);
         // Bead the camera has passed before is not a way on either (a bead
         // that closes on itself, found again past its end).
-        let before = self.travelled_mm - 2.0 * self.cfg.end_confirm_mm;
+        let before = self.progress_mm - 2.0 * self.cfg.end_confirm_mm;
         r.samples
             .iter()
             .any(|s| arc.locate(s.mm).0 > s_front + self.cfg.end_confirm_mm && !self.track.seen_before(s.mm, before))
@@ -1434,7 +1437,10 @@ impl BeadTracker {
         along.clear();
         along.extend(samples.iter().map(|s| arc.locate(s.mm).0));
         along.sort_unstable_by(f64::total_cmp);
-        let close_s = self.closing(&arc, samples, w.hypot(h) * m + lookahead);
+        // Bead passed more than this travel ago is the old track (the
+        // camera may have gone back and forth by a look-ahead or two since).
+        let recent_mm = (2.0 * lookahead + 2.0 * self.width_mm).clamp(10.0, 60.0);
+        let close_s = self.closing(&arc, samples, recent_mm);
         let ahead_end = close_s.unwrap_or(f64::INFINITY);
         along.retain(|&a| a < ahead_end - 0.5 * self.width_mm);
         // The bead is runs of samples a slice or two apart; a sample alone
@@ -1482,7 +1488,12 @@ impl BeadTracker {
                             (p[0] - q[0]).hypot(p[1] - q[1]) <= (0.25 * self.width_mm).max(0.5)
                                 && self.travelled_mm - travel >= 1.0
                         });
-                        if fixed {
+                        let faint = if fixed { self.goes_on_faintly(img, &view, &arc, t) } else { None };
+                        if let Some(c) = faint {
+                            // A shadow: the bead goes on, fainter. Learn its contrast there.
+                            d.rejected.push("the bead goes on into a darker zone, fainter");
+                            self.contrast = self.contrast.min(c);
+                        } else if fixed {
                             d.rejected.push("the bead runs into the plate's edge (or a clamp): it ends there");
                             end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
                             end_is_final = true;
@@ -1620,27 +1631,35 @@ impl BeadTracker {
         let (s_cam, _) = arc.locate(here);
         if self.track.is_empty() {
             self.track = Track::new(0.5 * self.width_mm.max(0.2));
-            self.track.add(arc.point_at(s_cam), self.travelled_mm);
+            self.progress_mm = 0.0;
+            self.track.add(arc.point_at(s_cam), 0.0);
         } else if let Some(prev) = self.track_foot {
+            // Progress along the bead, not travel: a camera that goes back
+            // and forth (a lagging robot, a search) makes none.
             let (s_prev, _) = arc.locate(prev);
             let step = 0.5 * self.track.cell_mm();
             let n = (((s_cam - s_prev).abs() / step).ceil() as usize).min(400);
             for k in 0..=n {
-                let s = s_prev + (s_cam - s_prev) * k as f64 / n.max(1) as f64;
-                self.track.add(arc.point_at(s), self.travelled_mm);
+                let ds = (s_cam - s_prev) * k as f64 / n.max(1) as f64;
+                self.track.add(arc.point_at(s_prev + ds), self.progress_mm + ds);
             }
+            self.progress_mm += s_cam - s_prev;
         }
         self.track_foot = Some(arc.point_at(s_cam));
     }
 
     /// The arc length of the first sample ahead that lies on bead the camera
-    /// passed more than `recent_mm` of travel ago: the bead closes on itself
-    /// there.
+    /// passed more than `recent_mm` of progress ago: the bead closes on
+    /// itself there.
     fn closing(&self, arc: &Arc, samples: &[Sample], recent_mm: f64) -> Option<f64> {
-        if self.travelled_mm <= recent_mm {
+        if self.progress_mm <= recent_mm {
             return None;
         }
-        let before = self.travelled_mm - recent_mm;
+        let before = self.progress_mm - recent_mm;
+        if std::env::var("BT_DEBUG").is_ok() {
+            let n_old = samples.iter().filter(|s| self.track.seen_before(s.mm, before)).count();
+            eprintln!("CLOSING frame {} progress {:.1} recent {recent_mm:.1} before {before:.1} old samples {n_old} of {}", self.images, self.progress_mm, samples.len());
+        }
         // The camera is back on bead it passed: it has closed the loop.
         if let Some(foot) = self.track_foot
             && self.track.seen_before(foot, before)
@@ -1653,6 +1672,49 @@ impl BeadTracker {
             .filter(|(a, p)| *a > 0.5 * self.width_mm && self.track.seen_before(*p, before))
             .map(|(a, _)| a)
             .min_by(f64::total_cmp)
+    }
+
+    /// Whether the bead goes on, fainter, past arc length `t` along `arc`
+    /// (into a shadow, not under the table): a ridge of the learned width
+    /// on the axis in at least three of four profiles past `t`, at least
+    /// `min_contrast`, laterally consistent. Its median contrast, if so.
+    fn goes_on_faintly(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, t: f64) -> Option<f64> {
+        let m = self.calib.mm_per_px;
+        let w = self.width_mm;
+        let width_px = w / m;
+        let step = (width_px / 12.0).clamp(0.5, 8.0);
+        let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
+        let tol = self.cfg.width_tolerance;
+        let mut found = Vec::new();
+        let (mut in_view, mut lats, mut contrasts) = (0, Vec::new(), Vec::new());
+        for k in 1..=4 {
+            let sk = t + 0.75 * f64::from(k) * w;
+            let p = arc.point_at(sk);
+            let px = view.to_px(p);
+            if view.border(px) < self.cfg.end_margin_px + 0.5 * width_px {
+                continue;
+            }
+            in_view += 1;
+            sample_line(img, px.sub(view.roi), view.dir_px(arc.normal_at(sk)), n, step, &mut self.line);
+            features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, &mut found);
+            if let Some(f) = found
+                .iter()
+                .filter(|f| f.kind == FeatureKind::Ridge)
+                .filter(|f| {
+                    let wmm = f.width * step * m;
+                    wmm <= w * tol && wmm >= w / tol
+                })
+                .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()))
+            {
+                let lat = (f.position - n as f64) * step * m;
+                if lat.abs() <= 0.5 * w {
+                    lats.push(lat);
+                    contrasts.push(f.contrast);
+                }
+            }
+        }
+        let spread = lats.iter().copied().fold(f64::NEG_INFINITY, f64::max) - lats.iter().copied().fold(f64::INFINITY, f64::min);
+        (in_view >= 3 && 4 * lats.len() >= 3 * in_view && lats.len() >= 3 && spread <= 0.3 * w).then(|| median(contrasts))
     }
 
     /// A corner among the frame's samples (all of them, outliers of one arc
@@ -1698,8 +1760,8 @@ impl BeadTracker {
         let w = self.width_mm;
         let contrast = (top - base).abs().max(1.0);
         let step = (0.25 * m).max(0.05 * w);
-        // The level on the axis, across its middle fifth: the crown, its
-        // ripples averaged along a stretch, not a profile's brightest sample.
+        // The crown's level at the axis: the brightest across its middle
+        // 70 % (a crown off the centre), its ripples averaged along below.
         let axis = |me: &mut Self, s: f64| -> Option<f64> {
             let p = arc.point_at(s);
             if view.border(view.to_px(p)) < me.cfg.end_margin_px {
@@ -1707,58 +1769,86 @@ impl BeadTracker {
             }
             let q = view.to_px(p).sub(view.roi);
             let n = view.dir_px(arc.normal_at(s));
-            sample_line(img, q, n, 1, (0.2 * w / m).max(0.5), &mut me.line);
-            Some(me.line.iter().map(|&v| f64::from(v)).sum::<f64>() / me.line.len().max(1) as f64)
+            sample_line(img, q, n, 3, (0.35 * w / m / 3.0).max(0.5), &mut me.line);
+            Some(me.line.iter().map(|&v| f64::from(v)).fold(f64::NEG_INFINITY, f64::max))
         };
-        let mut crown = Vec::new();
-        let mut k = 0.0;
-        while k <= 1.5 * w {
-            if let Some(v) = axis(self, s_last - dir * k) {
-                crown.push(v);
+        // The axis from half a width behind the last sample to three widths
+        // past it (or the view's edge), smoothed along over a quarter width
+        // (solidification ripples and pores average out).
+        let mut prof: Vec<(f64, f64)> = Vec::new();
+        let mut s = s_last - dir * 1.5 * w;
+        let mut cut = false;
+        while (s - s_last) * dir <= 3.0 * w {
+            match axis(self, s) {
+                Some(v) => prof.push((s, v)),
+                None if (s - s_last) * dir > 0.0 => {
+                    cut = true;
+                    break;
+                }
+                None => {}
             }
-            k += 2.0 * step;
+            s += dir * step;
         }
+        let half_win = ((0.125 * w) / step).round().max(1.0) as usize;
+        let smooth: Vec<f64> = (0..prof.len())
+            .map(|i| {
+                let (a, b) = (i.saturating_sub(half_win), (i + half_win + 1).min(prof.len()));
+                prof[a..b].iter().map(|p| p.1).sum::<f64>() / (b - a) as f64
+            })
+            .collect();
+        // The crown: the bead's last width before its last sample.
+        let crown: Vec<f64> = prof
+            .iter()
+            .zip(&smooth)
+            .filter(|(p, _)| (p.0 - s_last) * dir <= 0.0 && (s_last - p.0) * dir <= w)
+            .map(|(_, v)| *v)
+            .collect();
         let top_axis = if crown.is_empty() { top } else { median(crown) };
         let half = 0.5 * (top_axis.max(base + 0.5 * contrast) + base);
-        // The tip: the first fall below half-way that stays below for a
-        // fifth of a width (a ripple's trough or a pore does not).
+        // The tip: the first fall below half-way, past half a width behind
+        // the last sample, that stays below for a fifth of a width.
         let stay = (0.2 * w).max(2.0 * step);
-        let mut s = s_last - dir * 0.5 * w;
-        let mut last: Option<(f64, f64)> = None;
         let mut tip = None;
         let mut below_since: Option<(f64, f64)> = None;
-        while (s - s_last) * dir <= 3.0 * w {
-            let Some(v) = axis(self, s) else { return Past::Occluded(None) };
-            if v < half {
+        for i in 0..prof.len() {
+            let (si, vi) = (prof[i].0, smooth[i]);
+            if (si - s_last) * dir < -0.5 * w {
+                continue;
+            }
+            if vi < half {
                 if below_since.is_none() {
-                    let at = match last {
-                        Some((s0, v0)) if v0 > v => s0 + (s - s0) * (v0 - half) / (v0 - v),
-                        _ => s,
+                    let at = match i.checked_sub(1).map(|k| (prof[k].0, smooth[k])) {
+                        Some((s0, v0)) if v0 >= half && (si - s0).abs() <= 1.5 * step => {
+                            s0 + (si - s0) * (v0 - half) / (v0 - vi)
+                        }
+                        _ => si,
                     };
-                    below_since = Some((s, at));
+                    below_since = Some((si, at));
                 }
                 if let Some((from, at)) = below_since
-                    && (s - from) * dir >= stay
+                    && (si - from) * dir >= stay
                 {
+                    if std::env::var("BT_DEBUG").is_ok() {
+                        eprintln!("TIP frame {} s_last {s_last:.2} w {w:.2} from {from:.2} at {at:.2} si {si:.2} half {half:.1} top_axis {top_axis:.1}", self.images);
+                    }
                     tip = Some(at);
                     break;
                 }
             } else {
                 below_since = None;
             }
-            last = Some((s, v));
-            s += dir * step;
         }
-        let Some(tip) = tip else { return Past::Bright };
-        // Past the tip, plate at least half the way (a spatter or specular
-        // spot may lie there); darker for half of it is an occluder.
-        let (mut plate, mut dark) = (0, 0);
+        let Some(tip) = tip else { return if cut { Past::Occluded(None) } else { Past::Bright } };
+        // Past the tip, plate at least half the way in view (a spatter or
+        // specular spot may lie there); darker for half of it is an occluder.
+        let (mut plate, mut dark, mut seen) = (0, 0, 0);
         for k in 1..=4 {
             let sk = tip + dir * (0.5 * w + room_mm * f64::from(k) / 4.0);
             let p = arc.point_at(sk);
             if view.border(view.to_px(p)) < self.cfg.end_margin_px {
-                return Past::Occluded(None);
+                continue;
             }
+            seen += 1;
             let level = self.level_at(img, view, p, arc.normal_at(sk));
             if !level.is_finite() || level < base - 0.5 * contrast {
                 dark += 1;
@@ -1766,9 +1856,11 @@ impl BeadTracker {
                 plate += 1;
             }
         }
-        if dark >= 2 {
+        if seen < 2 {
+            Past::Occluded(None)
+        } else if 2 * dark >= seen {
             Past::Occluded(Some(tip))
-        } else if plate >= 2 {
+        } else if 2 * plate >= seen {
             Past::Tip(tip)
         } else {
             Past::Bright
