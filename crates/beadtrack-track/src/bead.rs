@@ -173,7 +173,7 @@ impl Default for BeadConfig {
             policy: BeadPolicy::History,
             width_tolerance: 1.8,
             min_contrast: 6.0,
-            contrast_fraction: 0.25,
+            contrast_fraction: 0.4,
             learn_rate: 0.2,
             min_samples: 5,
             curvature_span_mm: 8.0,
@@ -894,6 +894,9 @@ impl BeadTracker {
             (self.width_mm, self.contrast) = learned;
             let Some((_, start)) = tried else { continue };
             let quality = r.samples.len() as f64 * median(r.samples.iter().map(|s| s.contrast).collect());
+            if std::env::var("BT_DEBUG").is_ok() {
+                eprintln!("TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0}", w.width_px, r.samples.len());
+            }
             if best.is_none_or(|(_, b_start, b_q)| (start, quality) > (b_start, b_q)) {
                 best = Some((i, start, quality));
             }
