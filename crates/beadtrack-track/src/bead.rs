@@ -1449,7 +1449,7 @@ impl BeadTracker {
         // The bead is runs of samples a slice or two apart; a sample alone
         // (or two) is noise that happens to lie on the axis, as past the
         // bead's end on a noisy table.
-        keep_runs(along, 2.5 * self.cfg.slice_px * m, 4);
+        keep_runs(along, (2.5 * self.cfg.slice_px * m).max(0.3 * self.width_mm), 4);
         let s_max = along.last().copied().unwrap_or(0.0);
         if close_s == Some(0.0) {
             d.rejected.push("back on bead already tracked: the bead closed on itself here");
