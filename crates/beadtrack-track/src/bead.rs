@@ -56,8 +56,11 @@ enum Past {
     /// table, a shadow's edge): the bead may go on, unseen. With the tip
     /// where the bead gave way to the dark, when there is one.
     Occluded(Option<f64>),
-    /// Something bright goes on: another bead, a clamp.
-    Bright,
+    /// The bead gives way at its tip to something brighter than plate: the
+    /// table, a clamp, a spot, another bead.
+    Bright(f64),
+    /// The level stays up past the last sample: the bead may go on.
+    Continues,
 }
 
 /// Which bead to follow when a profile crosses several.
@@ -1507,7 +1510,9 @@ impl BeadTracker {
                 }
                 past => match self.branches(img, &view, &arc, s_max, top, base) {
                     [None, None] => {
-                        if let Past::Tip(t) = past {
+                        if let Past::Tip(t) | Past::Bright(t) = past {
+                            // The bead gives way to plate, or to something
+                            // bright that is no branch of it: it ends.
                             end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
                         } else if close_s.is_some() {
                             end_s = close_s;
@@ -1841,7 +1846,7 @@ impl BeadTracker {
                 below_since = None;
             }
         }
-        let Some(tip) = tip else { return if cut { Past::Occluded(None) } else { Past::Bright } };
+        let Some(tip) = tip else { return if cut { Past::Occluded(None) } else { Past::Continues } };
         // Past the tip, plate at least half the way in view (a spatter or
         // specular spot may lie there); darker for half of it is an occluder.
         let (mut plate, mut dark, mut seen) = (0, 0, 0);
@@ -1866,7 +1871,7 @@ impl BeadTracker {
         } else if 2 * plate >= seen {
             Past::Tip(tip)
         } else {
-            Past::Bright
+            Past::Bright(tip)
         }
     }
 
