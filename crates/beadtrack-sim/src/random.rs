@@ -812,7 +812,10 @@ pub fn score(sim: &Simulator, tags: &PlateTags, poses: &[[f64; 2]], stop_reason:
     } else if !(max < PASS_MAX_MM) {
         let at = near[worst].point;
         let reach = 0.5 * tags.view_mm + 3.0;
-        if !tags.closed && near[worst].s_mm >= len - 0.05 {
+        let e = &near[worst];
+        let q = poses[worst];
+        let past = (q[0] - e.point[0]) * e.tangent[0] + (q[1] - e.point[1]) * e.tangent[1];
+        if !tags.closed && e.s_mm >= len - 0.05 && past > 0.5 {
             Some("went past the end".into())
         } else if tags.corners_mm.iter().zip(&tags.corners_deg).any(|(c, a)| *a >= 20.0 && norm(sub(*c, at)) <= reach) {
             Some("left the bead at a corner".into())

@@ -44,7 +44,7 @@ use serde::{Deserialize, Serialize};
 use crate::calibration::Calibration;
 use crate::decision::{Action, Decision};
 use crate::filter::{Arc, ArcFit, BeadFilter, FilterConfig, FitScratch, fit_arc, fit_arc_into, median_in};
-use crate::shape::{Corner, Track, two_segments};
+use crate::shape::{Corner, SegmentScratch, Track, two_segments};
 use crate::thesis::StopReason;
 
 /// What lies past a bead's last sample along its axis.
@@ -581,6 +581,18 @@ struct ReadBuffers {
     contrasts: Vec<f64>,
 }
 
+/// Memory of the end, corner and branch tests, kept between frames.
+#[derive(Debug, Clone, Default)]
+struct ShapeBuffers {
+    prof: Vec<(f64, f64)>,
+    smooth: Vec<f64>,
+    crown: Vec<f64>,
+    segments: SegmentScratch,
+    found: Vec<beadtrack_vision::profile::ProfileFeature>,
+    hits: Vec<[f64; 2]>,
+    best: Vec<[f64; 2]>,
+}
+
 /// The beadtrack tracker.
 #[derive(Debug, Clone)]
 pub struct BeadTracker {
@@ -619,6 +631,7 @@ pub struct BeadTracker {
     track_foot: Option<[f64; 2]>,
     /// The camera's foot's advance along the bead since the start (mm).
     progress_mm: f64,
+    shape: ShapeBuffers,
     /// The last tip seen where the bead gave way to something dark, and the
     /// travel then: a fixed occluder (a plate edge) or one that moves with
     /// the camera (the lamp).
@@ -661,6 +674,7 @@ impl BeadTracker {
             track: Track::default(),
             track_foot: None,
             progress_mm: 0.0,
+            shape: ShapeBuffers::default(),
             occluded_tip: None,
         }
     }
@@ -677,6 +691,7 @@ impl BeadTracker {
         let mut spare_waypoints = std::mem::take(&mut self.spare_waypoints);
         let mut track = std::mem::take(&mut self.track);
         track.clear();
+        let shape = std::mem::take(&mut self.shape);
         if let Some(s) = self.search.take() {
             spare_waypoints = s.waypoints;
         }
@@ -690,6 +705,7 @@ impl BeadTracker {
             pending,
             spare_waypoints,
             track,
+            shape,
             initial_heading_rad: self.initial_heading_rad,
             ..fresh
         };
@@ -896,7 +912,12 @@ impl BeadTracker {
             let tried = self.try_chain(&chains[i], w.width_px, stages, view, None, r);
             (self.width_mm, self.contrast) = learned;
             let Some((_, start)) = tried else { continue };
-            let quality = r.samples.len() as f64 * median(r.samples.iter().map(|s| s.contrast).collect());
+            // The camera was put on the bead: a farther candidate reads worse.
+            let d_mm = chains[i].nearest(centre).map_or(f64::INFINITY, |(_, d)| d) * m;
+            let reach = 1.0 + 0.5 * w.width_px * m;
+            let quality = r.samples.len() as f64
+                * median(r.samples.iter().map(|s| s.contrast).collect())
+                * (-d_mm / reach).exp();
             if std::env::var("BT_DEBUG").is_ok() {
                 eprintln!("TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0}", w.width_px, r.samples.len());
             }
@@ -1728,12 +1749,12 @@ impl BeadTracker {
     /// A corner among the frame's samples (all of them, outliers of one arc
     /// included) that one arc fits much worse than two lines, not behind
     /// the camera.
-    fn corner_in(&self, arc: &Arc, r: &Reading, points: &mut Vec<[f64; 2]>) -> Option<Corner> {
+    fn corner_in(&mut self, arc: &Arc, r: &Reading, points: &mut Vec<[f64; 2]>) -> Option<Corner> {
         points.clear();
         points.extend(r.samples.iter().map(|s| s.mm));
         let rss: f64 = points.iter().map(|p| arc.locate(*p).1.powi(2)).sum();
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
-        let c = two_segments(points, rss, sigma, 12f64.to_radians(), 4, 0.3)?;
+        let c = two_segments(points, rss, sigma, 12f64.to_radians(), 4, 0.3, &mut self.shape.segments)?;
         (arc.locate(c.at_mm).0 > -(0.25 * self.width_mm).max(0.5)).then_some(c)
     }
 
@@ -1764,12 +1785,35 @@ impl BeadTracker {
         base: f64,
         room_mm: f64,
     ) -> Past {
+        let mut prof = std::mem::take(&mut self.shape.prof);
+        let mut smooth = std::mem::take(&mut self.shape.smooth);
+        let mut crown = std::mem::take(&mut self.shape.crown);
+        prof.clear();
+        let past = self.end_past_in(img, view, arc, s_last, dir, top, base, room_mm, &mut prof, &mut smooth, &mut crown);
+        (self.shape.prof, self.shape.smooth, self.shape.crown) = (prof, smooth, crown);
+        past
+    }
+
+    /// [`BeadTracker::end_past`] with its buffers out of `self`.
+    #[allow(clippy::too_many_arguments)]
+    fn end_past_in(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        s_last: f64,
+        dir: f64,
+        top: f64,
+        base: f64,
+        room_mm: f64,
+        prof: &mut Vec<(f64, f64)>,
+        smooth: &mut Vec<f64>,
+        crown: &mut Vec<f64>,
+    ) -> Past {
         let m = self.calib.mm_per_px;
         let w = self.width_mm;
         let contrast = (top - base).abs().max(1.0);
         let step = (0.25 * m).max(0.05 * w);
-        // The crown's level at the axis: the brightest across its middle
-        // 70 % (a crown off the centre), its ripples averaged along below.
         let axis = |me: &mut Self, s: f64| -> Option<f64> {
             let p = arc.point_at(s);
             if view.border(view.to_px(p)) < me.cfg.end_margin_px {
@@ -1780,10 +1824,6 @@ impl BeadTracker {
             sample_line(img, q, n, 3, (0.35 * w / m / 3.0).max(0.5), &mut me.line);
             Some(me.line.iter().map(|&v| f64::from(v)).fold(f64::NEG_INFINITY, f64::max))
         };
-        // The axis from half a width behind the last sample to three widths
-        // past it (or the view's edge), smoothed along over a quarter width
-        // (solidification ripples and pores average out).
-        let mut prof: Vec<(f64, f64)> = Vec::new();
         let mut s = s_last - dir * 1.5 * w;
         let mut cut = false;
         while (s - s_last) * dir <= 3.0 * w {
@@ -1798,20 +1838,20 @@ impl BeadTracker {
             s += dir * step;
         }
         let half_win = ((0.125 * w) / step).round().max(1.0) as usize;
-        let smooth: Vec<f64> = (0..prof.len())
-            .map(|i| {
-                let (a, b) = (i.saturating_sub(half_win), (i + half_win + 1).min(prof.len()));
-                prof[a..b].iter().map(|p| p.1).sum::<f64>() / (b - a) as f64
-            })
-            .collect();
+        smooth.clear();
+        smooth.extend((0..prof.len()).map(|i| {
+            let (a, b) = (i.saturating_sub(half_win), (i + half_win + 1).min(prof.len()));
+            prof[a..b].iter().map(|p| p.1).sum::<f64>() / (b - a) as f64
+        }));
         // The crown: the bead's last width before its last sample.
-        let crown: Vec<f64> = prof
-            .iter()
-            .zip(&smooth)
-            .filter(|(p, _)| (p.0 - s_last) * dir <= 0.0 && (s_last - p.0) * dir <= w)
-            .map(|(_, v)| *v)
-            .collect();
-        let top_axis = if crown.is_empty() { top } else { median(crown) };
+        crown.clear();
+        crown.extend(
+            prof.iter()
+                .zip(smooth.iter())
+                .filter(|(p, _)| (p.0 - s_last) * dir <= 0.0 && (s_last - p.0) * dir <= w)
+                .map(|(_, v)| *v),
+        );
+        let top_axis = if crown.is_empty() { top } else { median_in(crown) };
         let half = 0.5 * (top_axis.max(base + 0.5 * contrast) + base);
         // The tip: the first fall below half-way, past half a width behind
         // the last sample, that stays below for a fifth of a width.
@@ -1896,10 +1936,11 @@ impl BeadTracker {
         let step = (width_px / 12.0).clamp(0.5, 8.0);
         let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
         let mut out = [None, None];
-        let mut found = Vec::new();
-        let mut hits: Vec<[f64; 2]> = Vec::new();
+        let mut found = std::mem::take(&mut self.shape.found);
+        let mut hits = std::mem::take(&mut self.shape.hits);
+        let mut best_pts = std::mem::take(&mut self.shape.best);
         for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
-            let mut best: Option<(usize, f64, Vec<[f64; 2]>)> = None;
+            let mut best: Option<(usize, f64)> = None;
             for k in 0..=18 {
                 let phi = heading + sign * (20.0 + 5.0 * f64::from(k)).to_radians();
                 let u = [phi.cos(), phi.sin()];
@@ -1937,16 +1978,19 @@ impl BeadTracker {
                     }
                 }
                 let ok = in_view >= 3 && 4 * hits.len() >= 3 * in_view;
-                if ok && best.as_ref().is_none_or(|(h, c, _)| hits.len() > *h || (hits.len() == *h && contrast_sum > *c)) {
-                    best = Some((hits.len(), contrast_sum, hits.clone()));
+                if ok && best.is_none_or(|(h, c)| hits.len() > h || (hits.len() == h && contrast_sum > c)) {
+                    best = Some((hits.len(), contrast_sum));
+                    best_pts.clear();
+                    best_pts.extend_from_slice(&hits);
                 }
             }
-            if let Some((_, _, pts)) = best {
+            if best.is_some() {
+                let pts = &best_pts;
                 // The branch's line through its hits, away from the bead.
                 let n_pts = pts.len() as f64;
                 let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n_pts, pts.iter().map(|p| p[1]).sum::<f64>() / n_pts];
                 let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
-                for p in &pts {
+                for p in pts {
                     let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
                     sxx += dx * dx;
                     syy += dy * dy;
@@ -1968,6 +2012,7 @@ impl BeadTracker {
                 }
             }
         }
+        (self.shape.found, self.shape.hits, self.shape.best) = (found, hits, best_pts);
         out
     }
 }

@@ -24,6 +24,10 @@ pub struct Corner {
     pub seen_mm: f64,
 }
 
+/// Reusable memory of [`two_segments`].
+#[derive(Debug, Clone, Default)]
+pub struct SegmentScratch(Vec<Sums>);
+
 /// Running sums of points, for total-least-squares lines of any run.
 #[derive(Debug, Clone, Copy, Default)]
 struct Sums {
@@ -90,12 +94,14 @@ pub fn two_segments(
     min_turn_rad: f64,
     min_run: usize,
     gain: f64,
+    scratch: &mut SegmentScratch,
 ) -> Option<Corner> {
     let n = points.len();
     if n < 2 * min_run || arc_rss_mm2 < 4.0 * sigma_mm * sigma_mm * n as f64 {
         return None;
     }
-    let mut prefix = Vec::with_capacity(n + 1);
+    let prefix = &mut scratch.0;
+    prefix.clear();
     let mut acc = Sums::default();
     prefix.push(acc);
     for &p in points {
@@ -213,7 +219,7 @@ mod tests {
         for turn in [20.0, 40.0, 60.0] {
             let pts = polyline(turn, 21);
             // An arc through them leaves residuals of about a tenth of a mm or more.
-            let c = two_segments(&pts, 0.5, 0.02, 10f64.to_radians(), 4, 0.3).expect("corner");
+            let c = two_segments(&pts, 0.5, 0.02, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default()).expect("corner");
             assert!(c.at_mm[0].hypot(c.at_mm[1]) < 0.05, "{turn}: {c:?}");
             assert!((c.turn_rad.to_degrees() - turn).abs() < 0.5, "{turn}: {c:?}");
             assert!((c.heading_rad.to_degrees() - turn).abs() < 0.5);
@@ -223,9 +229,9 @@ mod tests {
     #[test]
     fn a_straight_or_well_fitted_run_has_no_corner() {
         let line: Vec<[f64; 2]> = (0..20).map(|k| [k as f64 * 0.5, 0.01 * ((k * 7) % 3) as f64]).collect();
-        assert!(two_segments(&line, 0.5, 0.02, 10f64.to_radians(), 4, 0.3).is_none());
+        assert!(two_segments(&line, 0.5, 0.02, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default()).is_none());
         // An arc that fits (residuals at the samples' own scatter) asks for no corner.
-        assert!(two_segments(&polyline(40.0, 21), 21.0 * 0.02 * 0.02, 0.02, 0.1, 4, 0.3).is_none());
+        assert!(two_segments(&polyline(40.0, 21), 21.0 * 0.02 * 0.02, 0.02, 0.1, 4, 0.3, &mut SegmentScratch::default()).is_none());
     }
 
     #[test]

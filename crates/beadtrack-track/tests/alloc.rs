@@ -52,6 +52,7 @@ fn counted_pass<T: Tracker>(
     detector: &mut Detector,
     tracker: &mut T,
     reset: impl Fn(&mut T),
+    acquiring_now: impl Fn(&T) -> bool,
     frames: &[(AnyFrame, Pose)],
 ) -> (u64, usize, u64, usize) {
     let mut step = Step::empty();
@@ -63,7 +64,7 @@ fn counted_pass<T: Tracker>(
     reset(tracker);
     let (mut steady, mut n_steady, mut acquiring, mut n_acquiring) = (0, 0, 0, 0);
     for (k, (f, pose)) in frames.iter().enumerate() {
-        let acquires = tracker.needs_stages();
+        let acquires = acquiring_now(tracker);
         let before = dhat::HeapStats::get().total_blocks;
         process_frame(detector, tracker, f, *pose, k as u64, &mut step).unwrap();
         let blocks = dhat::HeapStats::get().total_blocks - before;
@@ -93,7 +94,7 @@ fn tracking_allocates_nothing_per_frame_in_steady_state_with_either_tracker() {
         let mut tracker = BeadTracker::new(bead_cfg.clone(), calib.clone());
         let frames = recorded(name, &mut detector, &mut tracker);
         tracker.reset();
-        let (blocks, n, acq_blocks, n_acq) = counted_pass(&mut detector, &mut tracker, BeadTracker::reset, &frames);
+        let (blocks, n, acq_blocks, n_acq) = counted_pass(&mut detector, &mut tracker, BeadTracker::reset, BeadTracker::acquiring, &frames);
         assert!(n >= 10, "{name}: {n} frames followed the bead");
         assert_eq!(
             blocks, 0,
@@ -105,7 +106,7 @@ fn tracking_allocates_nothing_per_frame_in_steady_state_with_either_tracker() {
         let mut tracker = ThesisTracker::new(thesis_cfg.clone(), calib);
         let frames = recorded(name, &mut detector, &mut tracker);
         tracker.reset();
-        let (blocks, n, _, n_acq) = counted_pass(&mut detector, &mut tracker, ThesisTracker::reset, &frames);
+        let (blocks, n, _, n_acq) = counted_pass(&mut detector, &mut tracker, ThesisTracker::reset, |t: &ThesisTracker| t.needs_stages(), &frames);
         assert_eq!(n_acq, 0, "the thesis tracker never asks for stage images");
         assert!(n >= 3, "{name}: {n} thesis frames");
         assert_eq!(blocks, 0, "{name}, thesis: {blocks} allocations in {n} frames");
