@@ -567,6 +567,10 @@ fn rank_chains(
 }
 
 const REGION_RULE: bool = false;
+
+/// The narrowest bead acquired (half-height width, px): beads are at least
+/// 4 px wide; a thinner ridge is a scratch or machining.
+const MIN_BEAD_PX: f64 = 3.0;
 /// A ridge across one slice: (offset mm, width mm, contrast, top, base).
 type Candidate = (f64, f64, f64, f64, f64);
 
@@ -903,12 +907,15 @@ impl BeadTracker {
         // strongest few candidates the profiles confirm, one whose run of
         // samples starts at a crater under the camera is the bead; among
         // those (or, without one, among all) the best read: samples ×
-        // contrast. (A plate strip between dark table, a lamp's edge region
-        // or a clamp's are ridges too, but nothing starts under the camera.)
+        // contrast × nearness to the camera. (A plate strip between dark
+        // table, a lamp's edge region or a clamp's are ridges too, but
+        // nothing starts under the camera.)
         let learned = (self.width_mm, self.contrast);
         let mut best: Option<(usize, bool, f64)> = None;
         for &i in order.iter().take(4) {
-            let Some(w) = widths[i] else { continue };
+            // A bead is at least 4 px wide (half-height widths read about a
+            // tenth less); a thinner ridge is a scratch or a machining mark.
+            let Some(w) = widths[i].filter(|w| w.width_px >= MIN_BEAD_PX) else { continue };
             let tried = self.try_chain(&chains[i], w.width_px, stages, view, None, r);
             (self.width_mm, self.contrast) = learned;
             let Some((_, start)) = tried else { continue };
