@@ -20,7 +20,7 @@ TOLERANCE=${CALLGRIND_TOLERANCE:-0.10}
 command -v valgrind >/dev/null || { echo "callgrind_check: valgrind is not installed (apt-get install valgrind)" >&2; exit 1; }
 [[ -x "$BIN" ]] || cargo build --release --locked -p beadtrack-cli
 # case:frames
-CASES="general-320x256:12 straight-320x256:6 general-1280x1024:1 track-seq1a:20"
+CASES="general-320x256:12 straight-320x256:6 general-1280x1024:1 track-seq1a:20 acquire-seq1a:2 acquire-vga-640:1"
 OUT=$(mktemp -d)
 trap 'rm -rf "$OUT"' EXIT
 : > "$OUT/counts"

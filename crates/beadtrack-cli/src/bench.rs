@@ -86,7 +86,7 @@ pub struct BenchArgs {
     /// Built-in scenarios on whose frames the beadtrack tracker's cost is
     /// timed beside the vision core's (the job config, configs/track.toml);
     /// empty to skip.
-    #[arg(long, value_delimiter = ',', default_value = "seq1a,seq2a,seq3")]
+    #[arg(long, value_delimiter = ',', default_value = "seq1a,seq2a,seq3,vga-640")]
     tracking: Vec<String>,
     /// Controller cycles of the robot-link latency run (EGM and RSI against
     /// their emulators on loopback, with closed-loop evaluation runs loading
@@ -103,8 +103,8 @@ pub struct BenchArgs {
     /// Internal: run as the memory probe at WxH and print its peak RSS.
     #[arg(long, hide = true, value_name = "WxH")]
     memory_probe: Option<String>,
-    /// Internal: run N frames of a case (general-WxH, straight-WxH or
-    /// track-SCENARIO) through a marked function, for callgrind
+    /// Internal: run N frames of a case (general-WxH, straight-WxH,
+    /// track-SCENARIO or acquire-SCENARIO) through a marked function, for callgrind
     /// (scripts/callgrind_check.sh) to count instructions per frame.
     #[arg(long, hide = true, value_name = "CASE")]
     callgrind_case: Option<String>,
@@ -249,11 +249,33 @@ fn time_tracking(names: &[String], n: usize, warmup: usize) -> Result<Vec<Value>
                 k += 1;
             }
         }
+        // Acquisition (issue #23): the first frame, detection and decision,
+        // by a fresh tracker each time.
+        let mut t_acq = Vec::new();
+        let (frame, pose) = &frames[0];
+        for k in 0..(n / 10).max(10) + warmup.min(3) {
+            let mut tracker = TrackerArg::Beadtrack.build(&cfg, calibration.clone());
+            let t = Instant::now();
+            beadtrack_track::run::detect_for(&mut full, tracker.as_ref(), frame, &mut step.detection)?;
+            tracker.decide_into(
+                &step.detection,
+                full.stage_images(),
+                frame.width(),
+                frame.height(),
+                *pose,
+                &mut step.decision,
+            );
+            std::hint::black_box(&step);
+            if k >= warmup.min(3) {
+                t_acq.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
         let (core_ms, bead_ms) = (median(&mut t_core), median(&mut t_bead));
         out.push(json!({
             "scenario": name, "width": frames[0].0.width(), "height": frames[0].0.height(), "frames": n,
             "run_frames": frames.len(),
             "vision_core_ms": core_ms, "beadtrack_total_ms": bead_ms, "beadtrack_step_ms": median(&mut t_step),
+            "acquisition_ms": median(&mut t_acq),
             "ratio": bead_ms / core_ms,
         }));
     }
@@ -377,6 +399,21 @@ fn recorded_run(
 
 /// Runs `n` frames of a callgrind case (see `BenchArgs::callgrind_case`).
 fn callgrind_case(case: &str, n: usize) -> Result<ExitCode> {
+    if let Some(name) = case.strip_prefix("acquire-") {
+        // The first frame of a run, `n` times, each by a fresh tracker.
+        use crate::track::{JobConfig, TrackerArg};
+        let cfg = JobConfig::load(None)?;
+        let (frames, calibration) = recorded_run(name, &cfg, 1)?;
+        let mut det = Detector::new(TrackerArg::Beadtrack.detect_config(&cfg))?;
+        let mut step = Step::empty();
+        let (frame, pose) = &frames[0];
+        for _ in 0..n {
+            let mut tracker = TrackerArg::Beadtrack.build(&cfg, calibration.clone());
+            callgrind_step(&mut det, tracker.as_mut(), frame, *pose, &mut step)?;
+        }
+        println!("{n}");
+        return Ok(ExitCode::SUCCESS);
+    }
     if let Some(name) = case.strip_prefix("track-") {
         use crate::track::{JobConfig, TrackerArg};
         let cfg = JobConfig::load(None)?;
@@ -390,7 +427,8 @@ fn callgrind_case(case: &str, n: usize) -> Result<ExitCode> {
         println!("{}", frames.len().min(n));
         return Ok(ExitCode::SUCCESS);
     }
-    let (mode, size) = case.split_once('-').context("case is general-WxH, straight-WxH or track-SCENARIO")?;
+    let (mode, size) =
+        case.split_once('-').context("case is general-WxH, straight-WxH, track-SCENARIO or acquire-SCENARIO")?;
     let (w, h) = parse_size(size)?;
     let mut cfg = DetectConfig::from_toml(OPENCV_BENCH_TOML)?;
     cfg.mode = match mode {
@@ -785,13 +823,28 @@ fn targets(
             ));
         }
     }
-    if let Some(worst) = tracking.iter().filter_map(|t| t["beadtrack_total_ms"].as_f64()).reduce(f64::max) {
+    let at = |t: &&Value, w: u64, h: u64| t["width"] == w && t["height"] == h;
+    if let Some(worst) =
+        tracking.iter().filter(|t| at(t, 320, 256)).filter_map(|t| t["beadtrack_total_ms"].as_f64()).reduce(f64::max)
+    {
         out.push(target(
-            "tracker step (detection + beadtrack decision), worst scenario (median)",
+            "tracker step (detection + beadtrack decision), 320x256, worst scenario (median)",
             Some(worst),
             0.5,
             "ms/frame",
         ));
+    }
+    for (w, h, limit) in [(320u64, 256u64, 5.0), (640, 512, 20.0)] {
+        if let Some(worst) =
+            tracking.iter().filter(|t| at(t, w, h)).filter_map(|t| t["acquisition_ms"].as_f64()).reduce(f64::max)
+        {
+            out.push(target(
+                &format!("acquisition frame (detection + ridge search + decision), {w}x{h}, worst scenario (median)"),
+                Some(worst),
+                limit,
+                "ms/frame",
+            ));
+        }
     }
     let per_px: Vec<f64> = results
         .iter()
@@ -871,21 +924,25 @@ fn print_table(report: &Value) {
     }
     if let Some(rs) = report["tracking"].as_array().filter(|r| !r.is_empty()) {
         println!("\ntracking, ms per frame (median; the vision core is general detection alone):");
-        println!("  {:<13} {:>9} {:>11} {:>13} {:>6}", "scenario", "size", "vision core", "beadtrack all", "ratio");
+        println!(
+            "  {:<13} {:>9} {:>11} {:>13} {:>6} {:>12}",
+            "scenario", "size", "vision core", "beadtrack all", "ratio", "acquisition"
+        );
         for r in rs {
             println!(
-                "  {:<13} {:>9} {:>11.3} {:>13.3} {:>6.2}   (of which the tracker's step {:.3})",
+                "  {:<13} {:>9} {:>11.3} {:>13.3} {:>6.2} {:>12.3}   (of which the tracker's step {:.3})",
                 r["scenario"].as_str().unwrap_or("?"),
                 format!("{}x{}", r["width"], r["height"]),
                 r["vision_core_ms"].as_f64().unwrap_or(f64::NAN),
                 r["beadtrack_total_ms"].as_f64().unwrap_or(f64::NAN),
                 r["ratio"].as_f64().unwrap_or(f64::NAN),
+                r["acquisition_ms"].as_f64().unwrap_or(f64::NAN),
                 r["beadtrack_step_ms"].as_f64().unwrap_or(f64::NAN)
             );
         }
     }
     if let Some(ts) = report["targets"].as_array() {
-        println!("\ntargets (issue #9):");
+        println!("\ntargets (issues #9, #23):");
         for t in ts {
             let name = t["target"].as_str().unwrap_or("?");
             match t["value"].as_f64() {

@@ -133,7 +133,10 @@ pub fn eval(a: &EvalArgs, n: u64) -> Result<ExitCode> {
         a.seed,
         100.0 * rate
     )?;
-    writeln!(out, "a plate passes with mean offset <= 0.5 mm, worst < 2.5 mm, stop within 2 mm of its bead's end, no jump\n")?;
+    writeln!(
+        out,
+        "a plate passes with mean offset <= 0.5 mm, worst < 2.5 mm, stop within 2 mm of its bead's end, no jump\n"
+    )?;
     let mut by_path: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
     for r in &results {
         let e = by_path.entry(r.tags.path).or_default();

@@ -185,6 +185,17 @@ const ROWS: &[(&str, &str, &str, i32)] = &[
         1,
     ),
     ("eval --seeds 0", "eval --seeds 0 --out {d}/ev", "--seeds must be at least 1", 1),
+    ("eval --random 0", "eval --random 0 --out {d}/ev0", "the number of plates must be at least 1, got 0", 1),
+    ("eval --random beyond its range", "eval --random 2000000 --out {d}/ev1", "at most 1000000 plates, got 2000000", 1),
+    (
+        "scenarios --random 0",
+        "scenarios --random 0 --out {d}/plates0",
+        "the number of plates must be at least 1, got 0",
+        1,
+    ),
+    ("eval --random with --faults", "eval --random 5 --faults --out {d}/ev2", "cannot be used with", 2),
+    ("eval --seed without --random", "eval --seed 3 --out {d}/ev3", "--random", 2),
+    ("scenarios --random without --out", "scenarios --random 3", "--out", 2),
     (
         "measure --size of zero",
         "measure --annotations {d}/marks.csv --calibration {d}/calib.toml --size 0x5 --out {d}/m3",

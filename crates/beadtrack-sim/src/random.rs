@@ -297,7 +297,12 @@ fn draw_path(rng: &mut SmallRng, width_mm: f64, view_mm: f64, axis_aligned: bool
                 continue;
             }
             let kind = if full { "circle" } else { "near-circle" };
-            (PathSpec::Arc { center, radius_mm: r, start_deg: start, end_deg: start + sign * sweep }, kind, vec![], full)
+            (
+                PathSpec::Arc { center, radius_mm: r, start_deg: start, end_deg: start + sign * sweep },
+                kind,
+                vec![],
+                full,
+            )
         };
         if spec.validate().is_err() {
             continue;
@@ -312,7 +317,12 @@ fn draw_path(rng: &mut SmallRng, width_mm: f64, view_mm: f64, axis_aligned: bool
         }
         return Drawn { spec, kind, corners, closed };
     }
-    Drawn { spec: PathSpec::Line { from: [0.0, 0.0], to: scale(dir(heading), 80.0) }, kind: "line", corners: vec![], closed: false }
+    Drawn {
+        spec: PathSpec::Line { from: [0.0, 0.0], to: scale(dir(heading), 80.0) },
+        kind: "line",
+        corners: vec![],
+        closed: false,
+    }
 }
 
 /// A bead's cross-section and surface, for a bead `width_mm` wide.
@@ -325,7 +335,8 @@ fn draw_bead(
     view_mm: f64,
 ) -> Bead {
     let length = path.build().length_mm();
-    let end_width_mm = rng.random_bool(0.3).then(|| (width_mm * uniform(rng, 0.6, 1.6)).clamp(width_range[0], width_range[1]));
+    let end_width_mm =
+        rng.random_bool(0.3).then(|| (width_mm * uniform(rng, 0.6, 1.6)).clamp(width_range[0], width_range[1]));
     let narrow = width_mm.min(end_width_mm.unwrap_or(width_mm));
     let mut gaps = Vec::new();
     if rng.random_bool(0.2) && length > 40.0 {
@@ -371,13 +382,7 @@ fn line(from: Mm, to: Mm) -> PathSpec {
 }
 
 /// The second bead, placed against the first; `None` when none fits.
-fn draw_second(
-    rng: &mut SmallRng,
-    first: &Drawn,
-    w0: f64,
-    w1: f64,
-    view_mm: f64,
-) -> Option<(PathSpec, &'static str)> {
+fn draw_second(rng: &mut SmallRng, first: &Drawn, w0: f64, w1: f64, view_mm: f64) -> Option<(PathSpec, &'static str)> {
     let path = first.spec.build();
     let len = path.length_mm();
     let pts0 = sample(&path, 0.5);
@@ -470,8 +475,11 @@ fn draw_second(
             "parallel" => least_distance(&pts0, &pts1, |_| true) >= toe + 2.5,
             "collinear" => least_distance(&pts0, &pts1, |_| true) >= 20.0,
             _ => {
-                let near: Vec<f64> =
-                    pts0.iter().filter(|(_, p)| pts1.iter().any(|(_, q)| norm(sub(*p, *q)) < toe + 1.0)).map(|x| x.0).collect();
+                let near: Vec<f64> = pts0
+                    .iter()
+                    .filter(|(_, p)| pts1.iter().any(|(_, q)| norm(sub(*p, *q)) < toe + 1.0))
+                    .map(|x| x.0)
+                    .collect();
                 let (lo, hi) = match (near.first(), near.last()) {
                     (Some(&a), Some(&b)) => (a, b),
                     _ => continue,
@@ -549,8 +557,16 @@ pub fn plate(seed: u64, index: u64) -> RandomPlate {
         let w1 = log_uniform(&mut rng, width_range[0], width_range[1]);
         if let Some((spec, kind)) = draw_second(&mut rng, &drawn, w0, w1, view_mm) {
             let brighter = kind == "crossing" && rng.random_bool(0.5);
-            let c1 = if brighter { (contrast * uniform(&mut rng, 1.0, 1.5)).min(0.5) } else { uniform(&mut rng, 0.05, 0.35).max(contrast * 0.7) };
-            let w1 = if kind == "crossing" && rng.random_bool(0.5) { (w1.max(w0) * uniform(&mut rng, 1.0, 2.0)).min(width_range[1]) } else { w1 };
+            let c1 = if brighter {
+                (contrast * uniform(&mut rng, 1.0, 1.5)).min(0.5)
+            } else {
+                uniform(&mut rng, 0.05, 0.35).max(contrast * 0.7)
+            };
+            let w1 = if kind == "crossing" && rng.random_bool(0.5) {
+                (w1.max(w0) * uniform(&mut rng, 1.0, 2.0)).min(width_range[1])
+            } else {
+                w1
+            };
             let mut b = draw_bead(&mut rng, spec, w1, width_range, c1, view_mm);
             b.gaps.clear();
             beads.push(b);
@@ -569,7 +585,8 @@ pub fn plate(seed: u64, index: u64) -> RandomPlate {
         }
     }
     let off_plate_brighter = rng.random_bool(0.4);
-    let off_plate = level * if off_plate_brighter { uniform(&mut rng, 1.15, 1.6) } else { uniform(&mut rng, 0.3, 0.85) };
+    let off_plate =
+        level * if off_plate_brighter { uniform(&mut rng, 1.15, 1.6) } else { uniform(&mut rng, 0.3, 0.85) };
     // A bright table right against the bead would hide its edge: keep 2 mm of plate.
     let near_min = if off_plate_brighter { 2.0 } else { 0.0 };
     let mut margins = [0.0; 4];
@@ -588,9 +605,12 @@ pub fn plate(seed: u64, index: u64) -> RandomPlate {
             PathSpec::Line { from, to } => PathSpec::Line { from: moved(*from), to: moved(*to) },
             PathSpec::Polyline { points } => PathSpec::Polyline { points: points.iter().map(|p| moved(*p)).collect() },
             PathSpec::Spline { points } => PathSpec::Spline { points: points.iter().map(|p| moved(*p)).collect() },
-            PathSpec::Arc { center, radius_mm, start_deg, end_deg } => {
-                PathSpec::Arc { center: moved(*center), radius_mm: *radius_mm, start_deg: *start_deg, end_deg: *end_deg }
-            }
+            PathSpec::Arc { center, radius_mm, start_deg, end_deg } => PathSpec::Arc {
+                center: moved(*center),
+                radius_mm: *radius_mm,
+                start_deg: *start_deg,
+                end_deg: *end_deg,
+            },
         };
     }
     let path0 = beads[0].path.build();
@@ -614,7 +634,12 @@ pub fn plate(seed: u64, index: u64) -> RandomPlate {
         let size = [uniform(&mut rng, 10.0, 30.0), uniform(&mut rng, 8.0, 20.0)];
         let gap = uniform(&mut rng, 2.0, 8.0);
         let c = add(p, scale([-t[1], t[0]], side * (t0 + gap + 0.5 * size[1])));
-        let clamp = Clamp { center: c, size_mm: size, angle_deg: heading_deg(t), level_counts: level * uniform(&mut rng, 0.4, 1.6) };
+        let clamp = Clamp {
+            center: c,
+            size_mm: size,
+            angle_deg: heading_deg(t),
+            level_counts: level * uniform(&mut rng, 0.4, 1.6),
+        };
         let (sn, cs) = clamp.angle_deg.to_radians().sin_cos();
         let covers = beads.iter().zip(&paths).any(|(b, _)| {
             let pb = b.path.build();
@@ -658,8 +683,8 @@ pub fn plate(seed: u64, index: u64) -> RandomPlate {
     } else {
         Specular::default()
     };
-    let lamp_side = [LampSide::None, LampSide::Left, LampSide::Right, LampSide::Top, LampSide::Bottom]
-        [rng.random_range(0..5usize)];
+    let lamp_side =
+        [LampSide::None, LampSide::Left, LampSide::Right, LampSide::Top, LampSide::Bottom][rng.random_range(0..5usize)];
     let shadow = has_shadow.then(|| {
         let len0 = path0.length_mm();
         Shadow {
@@ -782,9 +807,11 @@ pub fn score(sim: &Simulator, tags: &PlateTags, poses: &[[f64; 2]], stop_reason:
         .enumerate()
         .map(|(i, n)| (i + 1, n.distance_mm))
         .fold((0, f64::NAN), |a, b| if a.1.is_nan() || b.1 > a.1 { b } else { a });
-    let jumped = poses.iter().zip(&near).skip(1).any(|(q, n)| {
-        n.distance_mm > PASS_MAX_MM && paths.iter().skip(1).any(|p| p.nearest(*q).distance_mm < 1.0)
-    });
+    let jumped = poses
+        .iter()
+        .zip(&near)
+        .skip(1)
+        .any(|(q, n)| n.distance_mm > PASS_MAX_MM && paths.iter().skip(1).any(|p| p.nearest(*q).distance_mm < 1.0));
     // Progress along the bead; a closed bead's arclength is unwrapped.
     let mut s = near.first().map_or(0.0, |n| n.s_mm);
     if tags.closed && s > 0.5 * len {
@@ -801,7 +828,9 @@ pub fn score(sim: &Simulator, tags: &PlateTags, poses: &[[f64; 2]], stop_reason:
     let across = last.map_or(f64::NAN, |n| n.distance_mm);
     // A closed bead may be followed either way round.
     let along = if tags.closed { len - s.abs() } else { len - last.map_or(0.0, |n| n.s_mm) };
-    let end_error_mm = if tags.closed { along.hypot(across) } else {
+    let end_error_mm = if tags.closed {
+        along.hypot(across)
+    } else {
         let e = p0.point_at(len);
         poses.last().map_or(f64::NAN, |q| (q[0] - e[0]).hypot(q[1] - e[1]))
     };
@@ -809,7 +838,7 @@ pub fn score(sim: &Simulator, tags: &PlateTags, poses: &[[f64; 2]], stop_reason:
         Some(format!("first frame: {stop_reason}"))
     } else if jumped {
         Some("jumped to another bead".into())
-    } else if !(max < PASS_MAX_MM) {
+    } else if max.is_nan() || max >= PASS_MAX_MM {
         let at = near[worst].point;
         let reach = 0.5 * tags.view_mm + 3.0;
         let e = &near[worst];
@@ -822,13 +851,13 @@ pub fn score(sim: &Simulator, tags: &PlateTags, poses: &[[f64; 2]], stop_reason:
         } else {
             Some("left the bead".into())
         }
-    } else if !(end_error_mm <= PASS_END_MM) {
+    } else if end_error_mm.is_nan() || end_error_mm > PASS_END_MM {
         if along > PASS_END_MM {
             Some(format!("stopped {}: {stop_reason}", if tags.closed { "before one lap" } else { "before the end" }))
         } else {
             Some(format!("stopped past the end{}", if tags.closed { " (a second lap)" } else { "" }))
         }
-    } else if !(mean <= PASS_MEAN_MM) {
+    } else if mean.is_nan() || mean > PASS_MEAN_MM {
         Some("mean offset over 0.5 mm".into())
     } else {
         None
@@ -888,7 +917,9 @@ mod tests {
         let short: Vec<[f64; 2]> = along[..10].to_vec();
         let s = score(&sim, &p.tags, &short, "no_bead");
         assert_eq!(s.class.as_deref(), Some("stopped before the end: no_bead"), "{s:?}");
-        let beside: Vec<[f64; 2]> = along.iter().map(|q| [q[0] + 3.0 * 0.6, q[1] - 3.0 * 0.8]).collect();
+        let t = sub(along[20], along[0]);
+        let t = scale(t, 1.0 / norm(t));
+        let beside: Vec<[f64; 2]> = along.iter().map(|q| [q[0] - 3.0 * t[1], q[1] + 3.0 * t[0]]).collect();
         let s = score(&sim, &p.tags, &beside, "bead_end");
         assert!(s.class.as_deref().is_some_and(|c| c.starts_with("left the bead")), "{s:?}");
     }

@@ -568,7 +568,8 @@ impl Simulator {
         let r = (d_px / half).min(1.0);
         let contrast = if k.bright_var > 0.0 {
             let t = s_mm * k.inv_bright_period;
-            let w = 0.6 * self.sin.sin_turns(t + k.bright_phase[0]) + 0.4 * self.sin.sin_turns(2.3 * t + k.bright_phase[1]);
+            let w =
+                0.6 * self.sin.sin_turns(t + k.bright_phase[0]) + 0.4 * self.sin.sin_turns(2.3 * t + k.bright_phase[1]);
             k.contrast * (1.0 + k.bright_var * w)
         } else {
             k.contrast

@@ -692,6 +692,32 @@ y_mm = 25.0
     }
 
     #[test]
+    fn realism_out_of_range_names_the_field() {
+        for (from, to, field) in [
+            (
+                "width_mm = 4.0\n[start]",
+                "width_mm = 4.0\nbrightness_variation = 1.5\n[start]",
+                "beads[1].brightness_variation",
+            ),
+            ("width_mm = 4.0\n[start]", "width_mm = 4.0\ncrown_offset = -0.9\n[start]", "beads[1].crown_offset"),
+            ("width_mm = 4.0\n[start]", "width_mm = 4.0\ntoe_asymmetry = nan\n[start]", "beads[1].toe_asymmetry"),
+            ("y_mm = 25.0", "y_mm = 25.0\n[camera]\ndead_pixel_fraction = 0.5", "camera.dead_pixel_fraction"),
+            ("y_mm = 25.0", "y_mm = 25.0\n[camera]\nvignetting = 1.0", "camera.vignetting"),
+            ("y_mm = 25.0", "y_mm = 25.0\n[camera]\ncolumn_banding_counts = -1.0", "camera.column_banding_counts"),
+            (
+                "height_mm = 50.0",
+                "height_mm = 50.0\nclamps = [{ center = [5.0, 5.0], size_mm = [0.0, 3.0], level_counts = 100.0 }]",
+                "plate.clamps[0].size_mm",
+            ),
+        ] {
+            assert!(MINIMAL.contains(from), "{from}");
+            let toml = MINIMAL.replacen(from, to, 1);
+            let e = Scenario::from_toml(&toml, "t.toml").unwrap_err();
+            assert_eq!(e.field, field, "{to}: {e}");
+        }
+    }
+
+    #[test]
     fn a_name_that_is_a_path_is_refused() {
         let name_line = MINIMAL.lines().find(|l| l.starts_with("name")).unwrap();
         for bad in ["../../outside", "/etc/cron.d/x", "a\\b", ".hidden", "", "tab\there"] {

@@ -37,8 +37,8 @@
 
 use beadtrack_core::{BeadDetection, Frame, Move, Point2, Pose};
 use beadtrack_vision::StageImages;
-use beadtrack_vision::ridge::{RidgeChain, RidgeConfig, RidgeScratch, ridge_chains};
 use beadtrack_vision::profile::{FeatureKind, ProfileScratch, features_into, sample_line};
+use beadtrack_vision::ridge::{RidgeChain, RidgeConfig, RidgeScratch, ridge_chains};
 use serde::{Deserialize, Serialize};
 
 use crate::calibration::Calibration;
@@ -491,57 +491,20 @@ fn multiples(step: f64, limit: f64) -> impl Iterator<Item = f64> {
 }
 
 /// The frame's ridge chains in order of preference as the bead: strength ×
-/// √length (measured: contrast × √(width × length)), discounted by
-/// distance from the camera over a reach of 1 mm
-/// plus half the chain's width (its measured width in `widths`, else its
-/// scale; during a search, a third of the view). A measured chain that
-/// holds a narrower chain along its band, at most 60° off, over a good part
-/// of that chain (a plate strip between dark table around a bead, the same
-/// bead seen blurred), is a region, not a bead: it ranks after the others.
+/// √length (measured: contrast × √(width × length), what a matched filter
+/// sees of it), discounted by distance from the camera over a reach of 1 mm
+/// plus half the chain's width (its measured width, else its scale; during
+/// a search, a third of the view). With `measured`, a chain no profile
+/// confirmed ranks last.
 fn rank_chains(
     chains: &[RidgeChain],
     view: &View,
     mm_per_px: f64,
     searching: bool,
-    measured: Option<(&[Option<Measured>], &[f64])>,
+    measured: Option<&[Option<Measured>]>,
 ) -> Vec<usize> {
     let centre = view.centre.sub(view.roi);
-    let width = |i: usize| measured.and_then(|(w, _)| w[i]).map(|m| m.width_px);
-    let region: Vec<bool> = (0..chains.len())
-        .map(|ia| {
-            let (Some((ms, crests)), Some(wa)) = (measured, width(ia)) else { return false };
-            let Some(ma) = ms[ia] else { return false };
-            let a = &chains[ia];
-            chains.iter().enumerate().any(|(ib, b)| {
-                let wb = width(ib).unwrap_or(b.scale_px);
-                // A bead on it, standing out from its flanks by a good part
-                // of the region's contrast (a wide bead's own crown or its
-                // noise is a faint ridge on it), on its upper half.
-                let b_contrast = ms[ib].map_or(b.contrast, |mb| mb.top - mb.base);
-                let brighter =
-                    b_contrast >= 0.15 * (ma.top - ma.base) && crests[ib] >= 0.5 * (ma.top + ma.base);
-                if std::env::var("BT_DEBUG").is_ok() && brighter && wb < 0.5 * wa { eprintln!("CAND a {ia} b {ib} b_contrast {b_contrast:.1} a {:.1} crest {:.1}", ma.top - ma.base, crests[ib]); }
-                ib != ia && brighter && wb < 0.5 * wa && b.length_px >= 0.3 * a.length_px && {
-                    let inside = b
-                        .points
-                        .iter()
-                        .filter(|p| {
-                            a.nearest(p.point)
-                                .is_some_and(|(j, d)| d <= 0.5 * wa && a.points[j].normal.dot(p.normal).abs() > 0.5)
-                        })
-                        .count();
-                    5 * inside >= 2 * b.points.len()
-                }
-            })
-        })
-        .collect();
-    if std::env::var("BT_DEBUG").is_ok() && measured.is_some() {
-        for (i, r) in region.iter().enumerate() {
-            if *r {
-                eprintln!("REGION chain {i}");
-            }
-        }
-    }
+    let width = |i: usize| measured.and_then(|w| w[i]).map(|m| m.width_px);
     let mut scored: Vec<(usize, f64)> = chains
         .iter()
         .enumerate()
@@ -551,12 +514,12 @@ fn rank_chains(
             let reach = if searching { view.w.min(view.h) * mm_per_px / 3.0 } else { 1.0 + 0.5 * w_px * mm_per_px };
             // Measured, a chain's weight is what a matched filter sees of
             // it: its contrast over √(width × length).
-            let weight = match measured.and_then(|(ms, _)| ms[i]) {
+            let weight = match measured.and_then(|ms| ms[i]) {
                 Some(mc) => (mc.top - mc.base).max(0.0) * (mc.width_px * c.length_px).sqrt(),
                 None => c.strength * c.length_px.sqrt(),
             };
             let mut score = weight * (-d_mm / reach).exp();
-            if (REGION_RULE && region[i]) || (measured.is_some() && width(i).is_none()) {
+            if measured.is_some() && width(i).is_none() {
                 score *= 1e-3;
             }
             (i, score)
@@ -565,8 +528,6 @@ fn rank_chains(
     scored.sort_by(|a, b| b.1.total_cmp(&a.1));
     scored.into_iter().map(|(i, _)| i).collect()
 }
-
-const REGION_RULE: bool = false;
 
 /// The narrowest bead acquired (half-height width, px): beads are at least
 /// 4 px wide; a thinner ridge is a scratch or machining.
@@ -636,6 +597,8 @@ pub struct BeadTracker {
     /// The camera's foot's advance along the bead since the start (mm).
     progress_mm: f64,
     shape: ShapeBuffers,
+    /// The bead's end once seen (workobject mm), and how many frames agreed.
+    end_seen: Option<([f64; 2], u32)>,
     /// The last tip seen where the bead gave way to something dark, and the
     /// travel then: a fixed occluder (a plate edge) or one that moves with
     /// the camera (the lamp).
@@ -679,6 +642,7 @@ impl BeadTracker {
             track_foot: None,
             progress_mm: 0.0,
             shape: ShapeBuffers::default(),
+            end_seen: None,
             occluded_tip: None,
         }
     }
@@ -859,7 +823,11 @@ impl BeadTracker {
     /// way is ahead.
     fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>, r: &mut Reading) -> Option<Arc> {
         let img = &stages.median;
+        let t0 = std::time::Instant::now();
         let chains = ridge_chains(img, &RidgeConfig::default(), &mut self.ridge);
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!("TIME ridge_chains {:.2} ms, {} chains", t0.elapsed().as_secs_f64() * 1e3, chains.len());
+        }
         let m = self.calib.mm_per_px;
         let centre = view.centre.sub(view.roi);
         // The strongest few near the camera, measured across.
@@ -869,28 +837,28 @@ impl BeadTracker {
             let (i0, _) = chains[i].nearest(centre)?;
             widths[i] = self.measure_width(img, &chains[i], i0);
         }
-        // Every chain's crest level, the median grey level on its points.
-        let crests: Vec<f64> = chains
-            .iter()
-            .map(|c| {
-                median(
-                    c.points
-                        .iter()
-                        .map(|p| {
-                            sample_line(img, p.point, p.normal, 1, 1.0, &mut self.line);
-                            self.line.iter().map(|&v| f64::from(v)).sum::<f64>() / 3.0
-                        })
-                        .collect(),
-                )
-            })
-            .collect();
-        let order = rank_chains(&chains, view, m, prefer.is_some(), Some((&widths, &crests)));
-        if std::env::var("BT_DEBUG").is_ok() {
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!("TIME measured {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
+        }
+        let order = rank_chains(&chains, view, m, prefer.is_some(), Some(&widths));
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!("TIME ranked {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
+        }
+        if tracing::enabled!(tracing::Level::TRACE) {
             for &i in order.iter().take(20) {
                 let c = &chains[i];
-                let pts: Vec<[f64; 2]> = c.points.iter().map(|p| [p.point.x + view.roi.x, p.point.y + view.roi.y]).collect();
+                let pts: Vec<[f64; 2]> =
+                    c.points.iter().map(|p| [p.point.x + view.roi.x, p.point.y + view.roi.y]).collect();
                 let (mw, mt, mb) = widths[i].map_or((-1.0, -1.0, -1.0), |w| (w.width_px, w.top, w.base));
-                eprintln!("CHAIN {{\"rank\": {i}, \"level\": {}, \"scale\": {:.1}, \"width\": {mw:.1}, \"top\": {mt:.1}, \"base\": {mb:.1}, \"strength\": {:.1}, \"response\": {:.2}, \"len\": {:.0}, \"pts\": {:?}}}", c.level, c.scale_px, c.strength, c.response, c.length_px, pts);
+                tracing::trace!(
+                    "CHAIN {{\"rank\": {i}, \"level\": {}, \"scale\": {:.1}, \"width\": {mw:.1}, \"top\": {mt:.1}, \"base\": {mb:.1}, \"strength\": {:.1}, \"response\": {:.2}, \"len\": {:.0}, \"pts\": {:?}}}",
+                    c.level,
+                    c.scale_px,
+                    c.strength,
+                    c.response,
+                    c.length_px,
+                    pts
+                );
             }
         }
         if prefer.is_some() {
@@ -910,6 +878,9 @@ impl BeadTracker {
         // contrast × nearness to the camera. (A plate strip between dark
         // table, a lamp's edge region or a clamp's are ridges too, but
         // nothing starts under the camera.)
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!("TIME before tries {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
+        }
         let learned = (self.width_mm, self.contrast);
         let mut best: Option<(usize, bool, f64)> = None;
         for &i in order.iter().take(4) {
@@ -922,15 +893,21 @@ impl BeadTracker {
             // The camera was put on the bead: a farther candidate reads worse.
             let d_mm = chains[i].nearest(centre).map_or(f64::INFINITY, |(_, d)| d) * m;
             let reach = 1.0 + 0.5 * w.width_px * m;
-            let quality = r.samples.len() as f64
-                * median(r.samples.iter().map(|s| s.contrast).collect())
-                * (-d_mm / reach).exp();
-            if std::env::var("BT_DEBUG").is_ok() {
-                eprintln!("TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0}", w.width_px, r.samples.len());
+            let quality =
+                r.samples.len() as f64 * median(r.samples.iter().map(|s| s.contrast).collect()) * (-d_mm / reach).exp();
+            if tracing::enabled!(tracing::Level::TRACE) {
+                tracing::trace!(
+                    "TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0}",
+                    w.width_px,
+                    r.samples.len()
+                );
             }
             if best.is_none_or(|(_, b_start, b_q)| (start, quality) > (b_start, b_q)) {
                 best = Some((i, start, quality));
             }
+        }
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!("TIME tries {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
         }
         let (i, _, _) = best?;
         let w = widths[i]?;
@@ -969,17 +946,20 @@ impl BeadTracker {
         // The arc near the camera: the chain within a fraction of the view
         // of its point nearest the camera (a corner farther on is not fitted).
         let reach_mm = (0.3 * view.w.min(view.h) * m).max(4.0 * width_mm);
-        let near: Vec<[f64; 2]> = mm
-            .iter()
-            .copied()
-            .filter(|p| (p[0] - mm[i0][0]).hypot(p[1] - mm[i0][1]) <= reach_mm)
-            .collect();
+        let near: Vec<[f64; 2]> =
+            mm.iter().copied().filter(|p| (p[0] - mm[i0][0]).hypot(p[1] - mm[i0][1]) <= reach_mm).collect();
         if near.len() < 2 {
             return None;
         }
         let here = [view.pose.x_mm, view.pose.y_mm];
         let reference = Arc { origin_mm: mm[i0], heading_rad: heading, curvature_per_mm: 0.0 };
-        let fit = fit_arc(&reference, &near, 0.0, self.cfg.filter.sample_sigma_mm.max(0.1 * width_mm), self.cfg.curvature_span_mm)?;
+        let fit = fit_arc(
+            &reference,
+            &near,
+            0.0,
+            self.cfg.filter.sample_sigma_mm.max(0.1 * width_mm),
+            self.cfg.curvature_span_mm,
+        )?;
         let arc = reference.shifted(fit.state[0], fit.state[1], fit.state[2]);
         let (s0, _) = arc.locate(here);
         let arc = Arc { origin_mm: arc.point_at(s0), heading_rad: arc.heading_at(s0), ..arc };
@@ -998,7 +978,11 @@ impl BeadTracker {
         let ends = if prefer.is_none() { Some(self.run_ends(img, view, &arc, r)) } else { None };
         let arc = if ends.is_some_and(|e| e.ahead_is_behind()) {
             // The first-image rule says the bead goes the other way.
-            let back = Arc { heading_rad: arc.heading_rad + std::f64::consts::PI, curvature_per_mm: -arc.curvature_per_mm, ..arc };
+            let back = Arc {
+                heading_rad: arc.heading_rad + std::f64::consts::PI,
+                curvature_per_mm: -arc.curvature_per_mm,
+                ..arc
+            };
             self.read(img, view, &back, None, window, r);
             if r.samples.len() < self.cfg.min_samples {
                 (self.width_mm, self.contrast) = learned;
@@ -1131,7 +1115,10 @@ impl BeadTracker {
             // if the miss is within 30 % of that sum along it (a robot seen
             // mid-move, 70 % there, has not landed) and 50 % across it
             // (execution errors of 10 % and more are common, `eval
-            // --faults`); j = 0 is nearer for a robot that has not moved.
+            // --faults`), and never under 1 mm: a short correction lands
+            // with the robot's absolute error (0.2 mm a axis and more), and
+            // a landed move taken for pending makes the next command repeat
+            // it. j = 0 is nearer for a robot that has not moved.
             let mut sum = [0.0, 0.0];
             let mut best = (0usize, delta[0].hypot(delta[1]), [0.0, 0.0]);
             for (j, (m, _)) in self.pending.iter().enumerate() {
@@ -1146,7 +1133,7 @@ impl BeadTracker {
                 let (ux, uy) = (best.2[0] / s, best.2[1] / s);
                 let (mx, my) = (delta[0] - best.2[0], delta[1] - best.2[1]);
                 let (along, across) = (mx * ux + my * uy, (mx * uy - my * ux).abs());
-                along.abs() <= (0.3 * s).max(0.5) && across <= (0.5 * s).max(0.5)
+                along.abs() <= (0.3 * s).max(1.0) && across <= (0.5 * s).max(1.0)
             };
             if best.0 > 0 && landed {
                 self.pending.drain(..best.0);
@@ -1170,6 +1157,16 @@ impl BeadTracker {
         }
         if mv[0].hypot(mv[1]) > 1e-6 {
             self.pending.push_back((mv, 0));
+        }
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!(
+                "GO frame {} to {:.2?} expected {:.2?} mv {:.2?} pending {}",
+                self.images,
+                to,
+                self.expected,
+                mv,
+                self.pending.len()
+            );
         }
         d.increment_mm = mv[0].hypot(mv[1]);
         self.travelled_mm += d.increment_mm;
@@ -1458,12 +1455,19 @@ impl BeadTracker {
         let arc = filter.arc;
         let lookahead = self.cfg.lookahead_fraction * w.min(h) * m;
         let img = &stages.median;
-        if std::env::var("BT_DEBUG").is_ok() {
+        if tracing::enabled!(tracing::Level::TRACE) {
             for sm in r.samples.iter() {
                 let (a, l) = arc.locate(sm.mm);
-                eprintln!("SAMPLE frame {} s {a:.2} lat {l:.2} w {:.2} c {:.1} top {:.1} base {:.1}", self.images, sm.width_mm, sm.contrast, sm.top, sm.base);
+                tracing::trace!(
+                    "SAMPLE frame {} s {a:.2} lat {l:.2} w {:.2} c {:.1} top {:.1} base {:.1}",
+                    self.images,
+                    sm.width_mm,
+                    sm.contrast,
+                    sm.top,
+                    sm.base
+                );
             }
-            eprintln!("LEARNED frame {} w {:.2} c {:.1}", self.images, self.width_mm, self.contrast);
+            tracing::trace!("LEARNED frame {} w {:.2} c {:.1}", self.images, self.width_mm, self.contrast);
         }
         // Where the camera's foot has been: a bead that closes on itself
         // meets it again ahead.
@@ -1503,10 +1507,11 @@ impl BeadTracker {
         // no probe past it for more of this bead.
         let mut end_is_final = false;
         if turn.is_none() {
-            let room = self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
+            let room =
+                self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
             let past_seen = self.end_past(img, &view, &arc, s_max, 1.0, top, base, room);
-            if std::env::var("BT_DEBUG").is_ok() {
-                eprintln!("PAST frame {} {past_seen:?} top {top:.1} base {base:.1}", self.images);
+            if tracing::enabled!(tracing::Level::TRACE) {
+                tracing::trace!("PAST frame {} {past_seen:?} top {top:.1} base {base:.1}", self.images);
             }
             match past_seen {
                 Past::Occluded(tip) => {
@@ -1531,7 +1536,10 @@ impl BeadTracker {
                             d.rejected.push("the bead runs into the plate's edge (or a clamp): it ends there");
                             end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
                             end_is_final = true;
-                        } else if self.occluded_tip.is_none_or(|(q, _)| (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5)) {
+                        } else if self
+                            .occluded_tip
+                            .is_none_or(|(q, _)| (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5))
+                        {
                             self.occluded_tip = Some((p, self.travelled_mm));
                         }
                     }
@@ -1583,6 +1591,23 @@ impl BeadTracker {
         } else {
             lookahead
         };
+        // The end, once seen, is held in the workobject and refined by the
+        // mean of the estimates that agree with it: a rounded crater's tip
+        // read from frame to frame wanders by a millimetre, and the camera
+        // would chase it.
+        let end_s = end_s.map(|e| {
+            let p = arc.point_at(e);
+            let agree = (0.5 * self.width_mm).max(1.5);
+            let held = match self.end_seen {
+                Some((q, n)) if (p[0] - q[0]).hypot(p[1] - q[1]) <= agree => {
+                    let k = f64::from(n + 1);
+                    ([q[0] + (p[0] - q[0]) / k, q[1] + (p[1] - q[1]) / k], n + 1)
+                }
+                _ => (p, 1),
+            };
+            self.end_seen = Some(held);
+            arc.locate(held.0).0
+        });
         let goal = match (end_s, turn) {
             (Some(e), _) => lookahead.min(e),
             (None, Some(c)) => {
@@ -1608,8 +1633,13 @@ impl BeadTracker {
                 }
             }
         };
-        if std::env::var("BT_DEBUG").is_ok() {
-            eprintln!("ENDSTATE frame {} s_max {s_max:.2} end_s {end_s:?} final {end_is_final} turn {:?} goal {goal:.2} lookahead {lookahead:.2} close {close_s:?} along {}", self.images, turn.map(|c| (c.at_mm, c.heading_rad.to_degrees())), along.len());
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!(
+                "ENDSTATE frame {} s_max {s_max:.2} end_s {end_s:?} final {end_is_final} turn {:?} goal {goal:.2} lookahead {lookahead:.2} close {close_s:?} along {}",
+                self.images,
+                turn.map(|c| (c.at_mm, c.heading_rad.to_degrees())),
+                along.len()
+            );
         }
         let did_turn = turned.is_some();
         let (filter, arc) = match turned {
@@ -1692,9 +1722,14 @@ impl BeadTracker {
             return None;
         }
         let before = self.progress_mm - recent_mm;
-        if std::env::var("BT_DEBUG").is_ok() {
+        if tracing::enabled!(tracing::Level::TRACE) {
             let n_old = samples.iter().filter(|s| self.track.seen_before(s.mm, before)).count();
-            eprintln!("CLOSING frame {} progress {:.1} recent {recent_mm:.1} before {before:.1} old samples {n_old} of {}", self.images, self.progress_mm, samples.len());
+            tracing::trace!(
+                "CLOSING frame {} progress {:.1} recent {recent_mm:.1} before {before:.1} old samples {n_old} of {}",
+                self.images,
+                self.progress_mm,
+                samples.len()
+            );
         }
         // The camera is back on bead it passed: it has closed the loop.
         if let Some(foot) = self.track_foot
@@ -1749,8 +1784,10 @@ impl BeadTracker {
                 }
             }
         }
-        let spread = lats.iter().copied().fold(f64::NEG_INFINITY, f64::max) - lats.iter().copied().fold(f64::INFINITY, f64::min);
-        (in_view >= 3 && 4 * lats.len() >= 3 * in_view && lats.len() >= 3 && spread <= 0.3 * w).then(|| median(contrasts))
+        let spread =
+            lats.iter().copied().fold(f64::NEG_INFINITY, f64::max) - lats.iter().copied().fold(f64::INFINITY, f64::min);
+        (in_view >= 3 && 4 * lats.len() >= 3 * in_view && lats.len() >= 3 && spread <= 0.3 * w)
+            .then(|| median(contrasts))
     }
 
     /// A corner among the frame's samples (all of them, outliers of one arc
@@ -1796,7 +1833,8 @@ impl BeadTracker {
         let mut smooth = std::mem::take(&mut self.shape.smooth);
         let mut crown = std::mem::take(&mut self.shape.crown);
         prof.clear();
-        let past = self.end_past_in(img, view, arc, s_last, dir, top, base, room_mm, &mut prof, &mut smooth, &mut crown);
+        let past =
+            self.end_past_in(img, view, arc, s_last, dir, top, base, room_mm, &mut prof, &mut smooth, &mut crown);
         (self.shape.prof, self.shape.smooth, self.shape.crown) = (prof, smooth, crown);
         past
     }
@@ -1883,8 +1921,11 @@ impl BeadTracker {
                 if let Some((from, at)) = below_since
                     && (si - from) * dir >= stay
                 {
-                    if std::env::var("BT_DEBUG").is_ok() {
-                        eprintln!("TIP frame {} s_last {s_last:.2} w {w:.2} from {from:.2} at {at:.2} si {si:.2} half {half:.1} top_axis {top_axis:.1}", self.images);
+                    if tracing::enabled!(tracing::Level::TRACE) {
+                        tracing::trace!(
+                            "TIP frame {} s_last {s_last:.2} w {w:.2} from {from:.2} at {at:.2} si {si:.2} half {half:.1} top_axis {top_axis:.1}",
+                            self.images
+                        );
                     }
                     tip = Some(at);
                     break;
@@ -1928,7 +1969,15 @@ impl BeadTracker {
     /// for a ridge of the learned width and contrast. The best direction
     /// each side (three in four of the profiles in view a ridge, at least
     /// three) is a corner where its line meets the heading's.
-    fn branches(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, s_last: f64, top: f64, base: f64) -> [Option<Corner>; 2] {
+    fn branches(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        s_last: f64,
+        top: f64,
+        base: f64,
+    ) -> [Option<Corner>; 2] {
         let m = self.calib.mm_per_px;
         let w = self.width_mm;
         let at = arc.point_at(s_last);
@@ -2013,9 +2062,11 @@ impl BeadTracker {
                 if den.abs() > 0.2 {
                     let a = ((c[0] - at[0]) * u[1] - (c[1] - at[1]) * u[0]) / den;
                     let corner = [at[0] + a * t[0], at[1] + a * t[1]];
-                    let seen = pts.iter().map(|p| (p[0] - corner[0]) * u[0] + (p[1] - corner[1]) * u[1]).fold(0.0, f64::max);
+                    let seen =
+                        pts.iter().map(|p| (p[0] - corner[0]) * u[0] + (p[1] - corner[1]) * u[1]).fold(0.0, f64::max);
                     let turn = (t[0] * u[1] - t[1] * u[0]).atan2(t[0] * u[0] + t[1] * u[1]);
-                    out[side] = Some(Corner { at_mm: corner, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen });
+                    out[side] =
+                        Some(Corner { at_mm: corner, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen });
                 }
             }
         }
@@ -2180,5 +2231,16 @@ mod tests {
         assert_eq!(pending_after(&[m, [0.0, 8.0]], [8.3, 0.2]), 1);
         // Both landed.
         assert_eq!(pending_after(&[m, [0.0, 8.0]], [8.3, 7.7]), 0);
+    }
+
+    /// Regression (seq1a under `move_error=0.1,move_error_mm=0.2`): short
+    /// corrections at the bead's end landed 0.5 mm off, stayed pending, and
+    /// each next command repeated them; the camera swung ±9 mm across the end.
+    #[test]
+    fn a_short_correction_lands_with_the_robots_absolute_error() {
+        assert_eq!(pending_after(&[[0.1, 1.2]], [0.5, 1.7]), 0);
+        assert_eq!(pending_after(&[[0.1, 1.2]], [-0.3, 0.9]), 0);
+        // Not moved: still pending.
+        assert_eq!(pending_after(&[[0.1, 1.2]], [0.0, 0.0]), 1);
     }
 }

@@ -109,9 +109,9 @@ pub fn two_segments(
         prefix.push(acc);
     }
     let mut best: Option<(f64, usize)> = None;
-    for b in min_run..=n - min_run {
-        let (_, _, ra) = prefix[b].line();
-        let (_, _, rb) = acc.minus(&prefix[b]).line();
+    for (b, pre) in prefix.iter().enumerate().take(n - min_run + 1).skip(min_run) {
+        let (_, _, ra) = pre.line();
+        let (_, _, rb) = acc.minus(pre).line();
         let rss = ra + rb;
         if best.is_none_or(|(r, _)| rss < r) {
             best = Some((rss, b));
@@ -219,7 +219,8 @@ mod tests {
         for turn in [20.0, 40.0, 60.0] {
             let pts = polyline(turn, 21);
             // An arc through them leaves residuals of about a tenth of a mm or more.
-            let c = two_segments(&pts, 0.5, 0.02, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default()).expect("corner");
+            let c = two_segments(&pts, 0.5, 0.02, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default())
+                .expect("corner");
             assert!(c.at_mm[0].hypot(c.at_mm[1]) < 0.05, "{turn}: {c:?}");
             assert!((c.turn_rad.to_degrees() - turn).abs() < 0.5, "{turn}: {c:?}");
             assert!((c.heading_rad.to_degrees() - turn).abs() < 0.5);
@@ -231,7 +232,10 @@ mod tests {
         let line: Vec<[f64; 2]> = (0..20).map(|k| [k as f64 * 0.5, 0.01 * ((k * 7) % 3) as f64]).collect();
         assert!(two_segments(&line, 0.5, 0.02, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default()).is_none());
         // An arc that fits (residuals at the samples' own scatter) asks for no corner.
-        assert!(two_segments(&polyline(40.0, 21), 21.0 * 0.02 * 0.02, 0.02, 0.1, 4, 0.3, &mut SegmentScratch::default()).is_none());
+        assert!(
+            two_segments(&polyline(40.0, 21), 21.0 * 0.02 * 0.02, 0.02, 0.1, 4, 0.3, &mut SegmentScratch::default())
+                .is_none()
+        );
     }
 
     #[test]

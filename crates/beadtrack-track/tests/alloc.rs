@@ -94,7 +94,8 @@ fn tracking_allocates_nothing_per_frame_in_steady_state_with_either_tracker() {
         let mut tracker = BeadTracker::new(bead_cfg.clone(), calib.clone());
         let frames = recorded(name, &mut detector, &mut tracker);
         tracker.reset();
-        let (blocks, n, acq_blocks, n_acq) = counted_pass(&mut detector, &mut tracker, BeadTracker::reset, BeadTracker::acquiring, &frames);
+        let (blocks, n, acq_blocks, n_acq) =
+            counted_pass(&mut detector, &mut tracker, BeadTracker::reset, BeadTracker::acquiring, &frames);
         assert!(n >= 10, "{name}: {n} frames followed the bead");
         assert_eq!(
             blocks, 0,
@@ -106,7 +107,13 @@ fn tracking_allocates_nothing_per_frame_in_steady_state_with_either_tracker() {
         let mut tracker = ThesisTracker::new(thesis_cfg.clone(), calib);
         let frames = recorded(name, &mut detector, &mut tracker);
         tracker.reset();
-        let (blocks, n, _, n_acq) = counted_pass(&mut detector, &mut tracker, ThesisTracker::reset, |t: &ThesisTracker| t.needs_stages(), &frames);
+        let (blocks, n, _, n_acq) = counted_pass(
+            &mut detector,
+            &mut tracker,
+            ThesisTracker::reset,
+            |t: &ThesisTracker| t.needs_stages(),
+            &frames,
+        );
         assert_eq!(n_acq, 0, "the thesis tracker never asks for stage images");
         assert!(n >= 3, "{name}: {n} thesis frames");
         assert_eq!(blocks, 0, "{name}, thesis: {blocks} allocations in {n} frames");

@@ -87,11 +87,16 @@ pub struct RidgeChain {
 impl RidgeChain {
     /// The chain's point nearest `p`, and its distance.
     pub fn nearest(&self, p: Point2) -> Option<(usize, f64)> {
-        self.points
-            .iter()
-            .enumerate()
-            .map(|(i, q)| (i, q.point.sub(p).norm()))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
+        // Squared distances: `hypot` per point was a third of an acquisition.
+        let mut best: Option<(usize, f64)> = None;
+        for (i, q) in self.points.iter().enumerate() {
+            let (dx, dy) = (q.point.x - p.x, q.point.y - p.y);
+            let d2 = dx * dx + dy * dy;
+            if best.is_none_or(|(_, b)| d2 < b) {
+                best = Some((i, d2));
+            }
+        }
+        best.map(|(i, d2)| (i, d2.sqrt()))
     }
 }
 
@@ -138,9 +143,16 @@ fn smooth5(src: &[f32], w: usize, h: usize, tmp: &mut Vec<f32>, out: &mut Vec<f3
     for y in 0..h {
         let row = &src[y * w..(y + 1) * w];
         let o = &mut tmp[y * w..(y + 1) * w];
-        for x in 0..w {
-            let at = |d: isize| row[(x as isize + d).clamp(0, w as isize - 1) as usize];
-            o[x] = k[0] * at(-2) + k[1] * at(-1) + k[2] * at(0) + k[3] * at(1) + k[4] * at(2);
+        let at = |x: usize, d: isize| row[(x as isize + d).clamp(0, w as isize - 1) as usize];
+        for x in (0..w.min(2)).chain(w.saturating_sub(2).max(2)..w) {
+            o[x] = k[0] * at(x, -2) + k[1] * at(x, -1) + k[2] * at(x, 0) + k[3] * at(x, 1) + k[4] * at(x, 2);
+        }
+        // The interior without clamps, so that it vectorises.
+        if w > 4 {
+            for (x, v) in o[2..w - 2].iter_mut().enumerate() {
+                let r = &row[x..x + 5];
+                *v = k[0] * r[0] + k[1] * r[1] + k[2] * r[2] + k[3] * r[3] + k[4] * r[4];
+            }
         }
     }
     for y in 0..h {
@@ -172,6 +184,7 @@ pub fn ridge_chains(img: &Frame<u8>, cfg: &RidgeConfig, scratch: &mut RidgeScrat
     if w < 8 || h < 8 {
         return out;
     }
+    let t0 = std::time::Instant::now();
     // The pyramid.
     let mut levels = std::mem::take(&mut scratch.levels);
     levels.truncate(0);
@@ -233,32 +246,93 @@ pub fn ridge_chains(img: &Frame<u8>, cfg: &RidgeConfig, scratch: &mut RidgeScrat
         nu_fine = nu_level;
     }
     scratch.levels = levels;
+    let t1 = t0.elapsed().as_secs_f64() * 1e3;
+    let n_raw = chains.len();
     // Strongest first; drop a chain that repeats a stronger one (an adjacent
     // level seeing the same bead).
     let score = |c: &RidgeChain| c.strength * c.length_px.sqrt();
     chains.sort_by(|a, b| score(b).total_cmp(&score(a)));
+    // Bounding boxes first: most pairs of chains are far apart, and a
+    // scratched plate holds hundreds of chains. (Every point against every
+    // point took half a second on `seq3`.)
+    let bbox = |c: &RidgeChain| {
+        c.points.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
+            [b[0].min(p.point.x), b[1].min(p.point.y), b[2].max(p.point.x), b[3].max(p.point.y)]
+        })
+    };
+    let mut boxes: Vec<[f64; 4]> = Vec::new();
+    // Each kept chain's points in blocks of 16 with their boxes: a point's
+    // neighbours within reach are looked for in the blocks that can hold one.
+    let mut blocks: Vec<Vec<[f64; 4]>> = Vec::new();
+    let block_boxes = |c: &RidgeChain| -> Vec<[f64; 4]> {
+        c.points
+            .chunks(16)
+            .map(|ch| {
+                ch.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
+                    [b[0].min(p.point.x), b[1].min(p.point.y), b[2].max(p.point.x), b[3].max(p.point.y)]
+                })
+            })
+            .collect()
+    };
+    // Whether some point of `o` within `reach` of `p` has a normal within 37° of `n`.
+    let near_parallel = |o: &RidgeChain, ob: &[[f64; 4]], p: Point2, n: Point2, reach: f64| {
+        let r2 = reach * reach;
+        ob.iter().enumerate().any(|(k, b)| {
+            p.x >= b[0] - reach
+                && p.x <= b[2] + reach
+                && p.y >= b[1] - reach
+                && p.y <= b[3] + reach
+                && o.points[16 * k..(16 * k + 16).min(o.points.len())].iter().any(|q| {
+                    let (dx, dy) = (q.point.x - p.x, q.point.y - p.y);
+                    dx * dx + dy * dy <= r2 && q.normal.dot(n).abs() > 0.8
+                })
+        })
+    };
     for c in chains.drain(..) {
-        let repeats = out.iter().position(|o: &RidgeChain| {
-            (o.scale_px / c.scale_px).ln().abs() <= 1.1 * std::f64::consts::LN_2 && {
+        let cb = bbox(&c);
+        // Every point of short chains, about 24 of long ones: a fraction.
+        let stride = (c.points.len() / 24).max(1);
+        let tested = c.points.len().div_ceil(stride);
+        let repeats = out.iter().zip(&boxes).zip(&blocks).position(
+            |((o, ob), obl): ((&RidgeChain, &[f64; 4]), &Vec<[f64; 4]>)| {
                 let reach = 0.5 * o.scale_px.max(c.scale_px).max(4.0);
-                let near = c
-                    .points
-                    .iter()
-                    .filter(|p| {
-                        o.nearest(p.point).is_some_and(|(j, d)| d <= reach && o.points[j].normal.dot(p.normal).abs() > 0.8)
-                    })
-                    .count();
-                near * 2 >= c.points.len()
-            }
-        });
+                let overlap = cb[0] <= ob[2] + reach
+                    && ob[0] <= cb[2] + reach
+                    && cb[1] <= ob[3] + reach
+                    && ob[1] <= cb[3] + reach;
+                overlap && (o.scale_px / c.scale_px).ln().abs() <= 1.1 * std::f64::consts::LN_2 && {
+                    let near = c
+                        .points
+                        .iter()
+                        .step_by(stride)
+                        .filter(|p| near_parallel(o, obl, p.point, p.normal, reach))
+                        .count();
+                    near * 2 >= tested
+                }
+            },
+        );
         match repeats {
-            None => out.push(c),
+            None => {
+                blocks.push(block_boxes(&c));
+                out.push(c);
+                boxes.push(cb);
+            }
             // The same bead at the level that fits its width better.
-            Some(j) if c.response > 1.1 * out[j].response && c.length_px >= 0.6 * out[j].length_px => out[j] = c,
+            Some(j) if c.response > 1.1 * out[j].response && c.length_px >= 0.6 * out[j].length_px => {
+                blocks[j] = block_boxes(&c);
+                out[j] = c;
+                boxes[j] = cb;
+            }
             Some(_) => {}
         }
     }
     scratch.chains = chains;
+    if tracing::enabled!(tracing::Level::TRACE) {
+        tracing::trace!(
+            "RIDGETIME levels {t1:.2} ms ({n_raw} raw chains), dedupe {:.2} ms",
+            t0.elapsed().as_secs_f64() * 1e3 - t1
+        );
+    }
     out
 }
 
@@ -301,6 +375,7 @@ fn level_chains(
     s: &mut RidgeScratch,
     out: &mut Vec<RidgeChain>,
 ) -> f32 {
+    let tl = std::time::Instant::now();
     let mut smooth = std::mem::take(&mut s.smooth);
     smooth5(level, w, h, &mut s.tmp, &mut smooth);
     let mut again = std::mem::take(&mut s.noise);
@@ -317,43 +392,54 @@ fn level_chains(
     s.normal.clear();
     s.normal.resize(w * h, [0.0, 0.0]);
     s.noise.clear();
+    // Row by row, branch free so that it vectorises: λ₁ and the ridge
+    // strength (−λ₁ where the point bends down across and hardly along; a
+    // blob bends down both ways). Normals come later, where it is a ridge.
     for y in 1..h - 1 {
-        for x in 1..w - 1 {
-            let i = y * w + x;
-            let c = sm[i];
-            let hxx = sm[i + 1] - 2.0 * c + sm[i - 1];
-            let hyy = sm[i + w] - 2.0 * c + sm[i - w];
-            let hxy = 0.25 * (sm[i + w + 1] - sm[i + w - 1] - sm[i - w + 1] + sm[i - w - 1]);
+        let (up, row, down) = (&sm[(y - 1) * w..y * w], &sm[y * w..(y + 1) * w], &sm[(y + 1) * w..(y + 2) * w]);
+        let out = &mut s.strength[y * w + 1..(y + 1) * w - 1];
+        for (x, o) in out.iter_mut().enumerate() {
+            let c = row[x + 1];
+            let hxx = row[x + 2] - 2.0 * c + row[x];
+            let hyy = down[x + 1] - 2.0 * c + up[x + 1];
+            let hxy = 0.25 * (down[x + 2] - down[x] - up[x + 2] + up[x]);
             let half_tr = 0.5 * (hxx + hyy);
-            let root = (0.25 * (hxx - hyy) * (hxx - hyy) + hxy * hxy).sqrt();
+            let d = 0.5 * (hxx - hyy);
+            let root = (d * d + hxy * hxy).sqrt();
             let (l1, l2) = (half_tr - root, half_tr + root);
-            if (x + y) % 3 == 0 {
-                s.noise.push(l1.abs());
-            }
-            // A ridge bends down across and hardly along; a blob bends down both ways.
-            if l1 >= 0.0 || l2 < -0.5 * l1.abs() {
-                continue;
-            }
-            // The eigenvector of l1, from the better conditioned row.
-            let (a, b) = if (l1 - hxx).abs() > (l1 - hyy).abs() { (hxy, l1 - hxx) } else { (l1 - hyy, hxy) };
-            let n = a.hypot(b);
-            if n <= 0.0 {
-                continue;
-            }
-            s.strength[i] = -l1;
-            s.normal[i] = [a / n, b / n];
+            let ridge = l1 < 0.0 && l2 >= 0.5 * l1;
+            *o = if ridge { -l1 } else { 0.0 };
+        }
+        // The noise sample: |λ₁| of every seventh pixel.
+        let mut x = (7 - (2 * y) % 7) % 7;
+        while x + 2 < w {
+            let c = row[x + 1];
+            let hxx = row[x + 2] - 2.0 * c + row[x];
+            let hyy = down[x + 1] - 2.0 * c + up[x + 1];
+            let hxy = 0.25 * (down[x + 2] - down[x] - up[x + 2] + up[x]);
+            let d = 0.5 * (hxx - hyy);
+            s.noise.push((0.5 * (hxx + hyy) - (d * d + hxy * hxy).sqrt()).abs());
+            x += 7;
         }
     }
+    // The eigenvector of λ₁ at a ridge point, from the better conditioned row.
+    let normal_at = |i: usize| -> Option<[f32; 2]> {
+        let c = sm[i];
+        let hxx = sm[i + 1] - 2.0 * c + sm[i - 1];
+        let hyy = sm[i + w] - 2.0 * c + sm[i - w];
+        let hxy = 0.25 * (sm[i + w + 1] - sm[i + w - 1] - sm[i - w + 1] + sm[i - w - 1]);
+        let d = 0.5 * (hxx - hyy);
+        let l1 = 0.5 * (hxx + hyy) - (d * d + hxy * hxy).sqrt();
+        let (a, b) = if (l1 - hxx).abs() > (l1 - hyy).abs() { (hxy, l1 - hxx) } else { (l1 - hyy, hxy) };
+        let n = (a * a + b * b).sqrt();
+        (n > 0.0).then(|| [a / n, b / n])
+    };
     // The level's ridge noise: the median |λ₁| (floored so that a flat,
     // quantised image does not make every bend significant).
     let mid = s.noise.len() / 2;
-    let nu = if s.noise.is_empty() {
-        1.0
-    } else {
-        *s.noise.select_nth_unstable_by(mid, f32::total_cmp).1
-    }
-    .min(noise_bound.unwrap_or(f32::INFINITY))
-    .max(0.05);
+    let nu = if s.noise.is_empty() { 1.0 } else { *s.noise.select_nth_unstable_by(mid, f32::total_cmp).1 }
+        .min(noise_bound.unwrap_or(f32::INFINITY))
+        .max(0.05);
     let (strong, weak) = (cfg.strong * nu, cfg.weak * nu);
 
     // Thin across the normal, keep what stands above both flanks.
@@ -368,8 +454,19 @@ fn level_chains(
             if r < weak {
                 continue;
             }
-            let n = s.normal[i];
-            let (dx, dy) = (n[0].round() as isize, n[1].round() as isize);
+            let Some(n) = normal_at(i) else { continue };
+            s.normal[i] = n;
+            // The 8-neighbour nearest the normal (cos 67.5° = 0.383).
+            let step = |c: f32| {
+                if c > 0.383 {
+                    1isize
+                } else if c < -0.383 {
+                    -1
+                } else {
+                    0
+                }
+            };
+            let (dx, dy) = (step(n[0]), step(n[1]));
             let j1 = (i as isize + dy * w as isize + dx) as usize;
             let j0 = (i as isize - dy * w as isize - dx) as usize;
             let (r1, r0) = (s.strength[j1], s.strength[j0]);
@@ -392,11 +489,11 @@ fn level_chains(
         }
     }
     s.smooth = smooth;
-    if std::env::var("RIDGE_DEBUG").is_ok() { eprintln!("RIDGE level {k} {w}x{h} passes {passes}: nu {nu} points {} max r {}", s.points.len(), s.strength.iter().fold(0f32, |a, &b| a.max(b)) / nu); }
-    // Link, strongest points first.
+    let t_nms = tl.elapsed().as_secs_f64() * 1e3;
+    // Link, strongest points first (only strong points start a chain).
     s.order.clear();
-    s.order.extend(0..s.points.len() as u32);
     let pts = &s.points;
+    s.order.extend((0..pts.len() as u32).filter(|&i| pts[i as usize].r >= strong));
     s.order.sort_unstable_by(|&a, &b| pts[b as usize].r.total_cmp(&pts[a as usize].r));
     s.used.clear();
     s.used.resize(pts.len(), false);
@@ -457,7 +554,8 @@ fn level_chains(
                 cur = j;
             }
         }
-        let ids: Vec<usize> = backward.iter().rev().copied().chain(std::iter::once(start)).chain(forward.iter().copied()).collect();
+        let ids: Vec<usize> =
+            backward.iter().rev().copied().chain(std::iter::once(start)).chain(forward.iter().copied()).collect();
         let points: Vec<RidgePoint> = ids
             .iter()
             .map(|&j| {
@@ -471,7 +569,6 @@ fn level_chains(
             })
             .collect();
         let length_px: f64 = points.windows(2).map(|w| w[1].point.sub(w[0].point).norm()).sum();
-        if std::env::var("RIDGE_DEBUG").is_ok() { eprintln!("RIDGE   chain level {k} pts {} len {length_px:.0} at {:?}", points.len(), points[0].point); }
         if length_px < (f64::from(cfg.min_length_widths) * scale).min(min_length_px) || points.len() < 3 {
             continue;
         }
@@ -484,6 +581,13 @@ fn level_chains(
         let contrast = median(&|p| p.contrast);
         let response = strength * f64::from(nu);
         out.push(RidgeChain { points, level: k, scale_px: scale, length_px, strength, contrast, response });
+    }
+    if tracing::enabled!(tracing::Level::TRACE) {
+        tracing::trace!(
+            "RIDGETIME level {k} passes {passes}: hessian+nms {t_nms:.2} ms, link {:.2} ms, {} points",
+            tl.elapsed().as_secs_f64() * 1e3 - t_nms,
+            s.points.len()
+        );
     }
     nu
 }
@@ -528,11 +632,7 @@ mod tests {
             // tracker measures it across.
             assert!(off < 1.5 + 0.3 * half, "half width {half}: {off} px off the axis");
             assert!(c.length_px > 150.0, "half width {half}: {} px long", c.length_px);
-            assert!(
-                c.scale_px > 0.5 * half && c.scale_px < 8.0 * half,
-                "half width {half}: scale {}",
-                c.scale_px
-            );
+            assert!(c.scale_px > 0.5 * half && c.scale_px < 8.0 * half, "half width {half}: scale {}", c.scale_px);
         }
     }
 
@@ -552,7 +652,11 @@ mod tests {
         });
         let chains = ridge_chains(&f, &RidgeConfig::default(), &mut RidgeScratch::default());
         let long: Vec<_> = chains.iter().filter(|c| c.length_px > 30.0).collect();
-        assert!(long.is_empty(), "{:?}", long.iter().map(|c| (c.level, c.length_px, c.points[0].point)).collect::<Vec<_>>());
+        assert!(
+            long.is_empty(),
+            "{:?}",
+            long.iter().map(|c| (c.level, c.length_px, c.points[0].point)).collect::<Vec<_>>()
+        );
     }
 
     #[test]
@@ -589,7 +693,16 @@ mod debug_tests {
             let f = Frame::from_vec(320, 256, data).unwrap();
             let chains = ridge_chains(&f, &RidgeConfig::default(), &mut RidgeScratch::default());
             for c in chains.iter().take(6) {
-                eprintln!("half {half}: level {} scale {} len {:.0} strength {:.1} response {:.2} contrast {:.1} at {:?}", c.level, c.scale_px, c.length_px, c.strength, c.response, c.contrast, c.points[c.points.len()/2].point);
+                tracing::trace!(
+                    "half {half}: level {} scale {} len {:.0} strength {:.1} response {:.2} contrast {:.1} at {:?}",
+                    c.level,
+                    c.scale_px,
+                    c.length_px,
+                    c.strength,
+                    c.response,
+                    c.contrast,
+                    c.points[c.points.len() / 2].point
+                );
             }
         }
     }
