@@ -136,8 +136,9 @@ fn a_slow_tracker_makes_the_link_hold_and_say_so() {
         // The link answers through the hold. A link that fell silent would miss
         // every cycle after the command (about 140 of 150); a reply late on
         // this shared 2-core machine now and then is not what is tested
-        // (2 of 150 were seen with the whole test suite running).
-        assert!(report.missing * 20 <= report.cycles && report.non_finite == 0, "{}: {report:?}", case.name);
+        // (8 of 150 were seen on an idle machine; the timing is `beadtrack
+        // bench`'s).
+        assert!(report.missing * 4 <= report.cycles && report.non_finite == 0, "{}: {report:?}", case.name);
     }
 }
 

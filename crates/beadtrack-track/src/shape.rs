@@ -85,8 +85,9 @@ fn intersect(p: [f64; 2], u: [f64; 2], q: [f64; 2], v: [f64; 2]) -> Option<[f64;
 /// A corner in `points` (bead samples in order along the bead, mm): the
 /// break that splits them into two straight runs of at least `min_run`
 /// points each whose residuals are less than `gain` times those of one arc
-/// (`arc_rss_mm2`), turned by at least `min_turn_rad`, with the arc's own
-/// scatter at least `2 × sigma_mm` (an arc that fits needs no corner).
+/// (`arc_rss_mm2`), turned by at least `min_turn_rad`, meeting near the
+/// break, with the arc's own scatter at least `2 × sigma_mm` (an arc that
+/// fits needs no corner).
 pub fn two_segments(
     points: &[[f64; 2]],
     arc_rss_mm2: f64,
@@ -136,6 +137,16 @@ pub fn two_segments(
         return None;
     }
     let at = intersect(ca, ua, cb, ub)?;
+    // The corner lies where the runs meet: within the gap between them and
+    // 20 σ (samples stop short of a sharp corner's vertex by about half a
+    // bead width). Two runs that meet far away are a crater's or a ripple's
+    // few samples, not a corner.
+    let (pa, pb) = (points[b - 1], points[b]);
+    let dist = |p: [f64; 2]| (p[0] - at[0]).hypot(p[1] - at[1]);
+    let reach = (pb[0] - pa[0]).hypot(pb[1] - pa[1]) + 20.0 * sigma_mm;
+    if dist(pa) > reach || dist(pb) > reach {
+        return None;
+    }
     let last = points[n - 1];
     let seen_mm = (last[0] - at[0]) * ub[0] + (last[1] - at[1]) * ub[1];
     Some(Corner { at_mm: at, heading_rad: ub[1].atan2(ub[0]), turn_rad: turn, seen_mm })
@@ -236,6 +247,18 @@ mod tests {
             two_segments(&polyline(40.0, 21), 21.0 * 0.02 * 0.02, 0.02, 0.1, 4, 0.3, &mut SegmentScratch::default())
                 .is_none()
         );
+    }
+
+    /// Regression (random plate 1-0131, a line ending under a noisy crater):
+    /// the last few samples, scattered across the tip, fitted a line that
+    /// met the bead's 85 mm away; the "corner" sent the camera 18 mm past
+    /// the end.
+    #[test]
+    fn runs_that_meet_far_from_the_break_are_no_corner() {
+        let mut pts: Vec<[f64; 2]> = (0..30).map(|k| [k as f64 * 0.5, 0.0]).collect();
+        // Four samples at the tip, nearly parallel to the bead but drifting sideways.
+        pts.extend((0..4).map(|k| [15.0 + k as f64 * 0.5, 0.6 + 0.03 * k as f64]));
+        assert!(two_segments(&pts, 2.0, 0.1, 1f64.to_radians(), 4, 0.3, &mut SegmentScratch::default()).is_none());
     }
 
     #[test]
