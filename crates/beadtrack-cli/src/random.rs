@@ -180,3 +180,31 @@ pub fn eval(a: &EvalArgs, n: u64) -> Result<ExitCode> {
     )?;
     Ok(ExitCode::SUCCESS)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn class_of(seed: u64, index: u64) -> Option<String> {
+        let cfg = JobConfig::load(None).expect("default config");
+        let r = run_plate(&random::plate(seed, index), &cfg, &AtomicBool::new(false)).expect("run");
+        r.score.class
+    }
+
+    /// Regression (random plates 1-0043, 1-0100 and 1-0116, stopped at a
+    /// corner): a leg that turns into the lamp's darker zone has other levels
+    /// than the bead, and the corner probes took only the bead's own levels.
+    #[test]
+    fn a_corner_into_a_darker_zone_is_turned() {
+        for index in [43, 100, 116] {
+            assert_eq!(class_of(1, index), None, "random-1-{index:04}");
+        }
+    }
+
+    /// Regression (random plate 1-0131, past the end): a noisy crater's last
+    /// samples fitted a "corner" 85 mm away.
+    #[test]
+    fn a_noisy_crater_is_no_corner() {
+        assert_eq!(class_of(1, 131), None);
+    }
+}

@@ -37,7 +37,7 @@
 
 use beadtrack_core::{BeadDetection, Frame, Move, Point2, Pose};
 use beadtrack_vision::StageImages;
-use beadtrack_vision::profile::{FeatureKind, ProfileScratch, features_into, sample_line};
+use beadtrack_vision::profile::{FeatureKind, ProfileFeature, ProfileScratch, features_into, sample_line};
 use beadtrack_vision::ridge::{RidgeChain, RidgeConfig, RidgeScratch, ridge_chains};
 use serde::{Deserialize, Serialize};
 
@@ -1513,8 +1513,10 @@ impl BeadTracker {
             if tracing::enabled!(tracing::Level::TRACE) {
                 tracing::trace!("PAST frame {} {past_seen:?} top {top:.1} base {base:.1}", self.images);
             }
+            // Past the tip out of view (a small view, a bead near its
+            // edge): a corner may still be in view.
             match past_seen {
-                Past::Occluded(tip) => {
+                Past::Occluded(tip) if tip.is_some() || close_s.is_some() => {
                     if close_s.is_some() {
                         end_s = close_s;
                         end_is_final = true;
@@ -1533,9 +1535,21 @@ impl BeadTracker {
                             d.rejected.push("the bead goes on into a darker zone, fainter");
                             self.contrast = self.contrast.min(c);
                         } else if fixed {
-                            d.rejected.push("the bead runs into the plate's edge (or a clamp): it ends there");
-                            end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
-                            end_is_final = true;
+                            // Unless it turns away from the dark there, into the plate or a darker zone.
+                            match self.branches(img, &view, &arc, s_max, top, base) {
+                                [Some(c), None] | [None, Some(c)] => {
+                                    d.rejected.push_fmt(format_args!(
+                                        "corner before a dark zone: the bead turns by {:.0}°",
+                                        c.turn_rad.to_degrees()
+                                    ));
+                                    turn = Some(c);
+                                }
+                                _ => {
+                                    d.rejected.push("the bead runs into the plate's edge (or a clamp): it ends there");
+                                    end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
+                                    end_is_final = true;
+                                }
+                            }
                         } else if self
                             .occluded_tip
                             .is_none_or(|(q, _)| (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5))
@@ -1965,8 +1979,9 @@ impl BeadTracker {
 
     /// The bead leaving the last sample (arc length `s_last` on `arc`) to
     /// the left and to the right: straight probes 20 to 110° off the
-    /// heading, each read by profiles across it 1.5 to 5.25 bead widths out
-    /// for a ridge of the learned width and contrast. The best direction
+    /// heading, each read by profiles across it every half width from 1 to 5
+    /// bead widths out (a wide bead in a small view leaves room for few) for
+    /// a ridge of the learned width and contrast. The best direction
     /// each side (three in four of the profiles in view a ridge, at least
     /// three) is a corner where its line meets the heading's.
     fn branches(
@@ -1988,6 +2003,10 @@ impl BeadTracker {
         // its flanks on the same plate (a plate's corner between a dark
         // table and a lamp is a ridge too, at other levels).
         let level_tol = 0.6 * (top - base).abs().max(2.0);
+        // Or it runs into a darker zone (a lamp's, a shadow): flanks darker
+        // than the bead's, a crest dimmer than its, and still a ridge.
+        let in_darker_zone =
+            |f: &ProfileFeature| f.base < base - level_tol && f.top < top && f.contrast >= self.cfg.min_contrast;
         let width_px = w / m;
         let step = (width_px / 12.0).clamp(0.5, 8.0);
         let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
@@ -2002,9 +2021,11 @@ impl BeadTracker {
                 let u = [phi.cos(), phi.sin()];
                 let normal = [-u[1], u[0]];
                 let (mut in_view, mut contrast_sum) = (0usize, 0.0);
+                // Widths of the hits, and how many lie in a darker zone.
+                let (mut widths, mut faint) = ([0.0f64; 9], 0usize);
                 hits.clear();
-                for j in 0..6 {
-                    let dist = (1.5 + 0.75 * f64::from(j)) * w;
+                for j in 0..9 {
+                    let dist = (1.0 + 0.5 * f64::from(j)) * w;
                     let q = [at[0] + dist * u[0], at[1] + dist * u[1]];
                     let qpx = view.to_px(q);
                     if view.border(qpx) < self.cfg.end_margin_px + 0.5 * width_px {
@@ -2018,22 +2039,36 @@ impl BeadTracker {
                         .filter(|f| f.kind == FeatureKind::Ridge)
                         .filter(|f| {
                             let wmm = f.width * step * m;
-                            wmm <= w * tol
-                                && wmm >= w / tol
-                                && f.contrast >= min_contrast
+                            let on_plate = f.contrast >= min_contrast
                                 && (f.top - top).abs() <= level_tol
-                                && (f.base - base).abs() <= level_tol
+                                && (f.base - base).abs() <= level_tol;
+                            wmm <= w * tol && wmm >= w / tol && (on_plate || in_darker_zone(f))
                         })
                         .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
                     if let Some(f) = ridge {
                         let off = (f.position - n as f64) * step * m;
                         if off.abs() <= 0.6 * w {
+                            widths[hits.len()] = f.width;
+                            faint += usize::from(in_darker_zone(f) && (f.base - base).abs() > level_tol);
                             hits.push([q[0] + off * normal[0], q[1] + off * normal[1]]);
                             contrast_sum += f.contrast;
                         }
                     }
                 }
-                let ok = in_view >= 3 && 4 * hits.len() >= 3 * in_view;
+                // A leg in a darker zone is a bead by its steady width (a
+                // plate's corner between dark table and lamp is a wedge).
+                let ws = &widths[..hits.len()];
+                let steady =
+                    ws.iter().copied().fold(0.0, f64::max) <= 1.4 * ws.iter().copied().fold(f64::INFINITY, f64::min);
+                let ok = in_view >= 3 && 4 * hits.len() >= 3 * in_view && (faint == 0 || steady);
+                if tracing::enabled!(tracing::Level::TRACE) {
+                    tracing::trace!(
+                        "PROBE frame {} side {side} phi {:.0} in_view {in_view} hits {}",
+                        self.images,
+                        (20.0 + 5.0 * f64::from(k)),
+                        hits.len()
+                    );
+                }
                 if ok && best.is_none_or(|(h, c)| hits.len() > h || (hits.len() == h && contrast_sum > c)) {
                     best = Some((hits.len(), contrast_sum));
                     best_pts.clear();
