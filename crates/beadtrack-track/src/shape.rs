@@ -137,13 +137,14 @@ pub fn two_segments(
         return None;
     }
     let at = intersect(ca, ua, cb, ub)?;
-    // The corner lies where the runs meet: within the gap between them and
-    // 20 σ (samples stop short of a sharp corner's vertex by about half a
-    // bead width). Two runs that meet far away are a crater's or a ripple's
-    // few samples, not a corner.
+    // The corner lies where the runs meet: within the gap between them (at
+    // most 20 σ of it) and 20 σ (samples stop short of a sharp corner's
+    // vertex by about half a bead width). Two runs that meet far away are a
+    // crater's or a ripple's few samples, or stray ones past a gap, not a
+    // corner.
     let (pa, pb) = (points[b - 1], points[b]);
     let dist = |p: [f64; 2]| (p[0] - at[0]).hypot(p[1] - at[1]);
-    let reach = (pb[0] - pa[0]).hypot(pb[1] - pa[1]) + 20.0 * sigma_mm;
+    let reach = (pb[0] - pa[0]).hypot(pb[1] - pa[1]).min(20.0 * sigma_mm) + 20.0 * sigma_mm;
     if dist(pa) > reach || dist(pb) > reach {
         return None;
     }
@@ -259,6 +260,17 @@ mod tests {
         // Four samples at the tip, nearly parallel to the bead but drifting sideways.
         pts.extend((0..4).map(|k| [15.0 + k as f64 * 0.5, 0.6 + 0.03 * k as f64]));
         assert!(two_segments(&pts, 2.0, 0.1, 1f64.to_radians(), 4, 0.3, &mut SegmentScratch::default()).is_none());
+    }
+
+    /// Regression (random plate 2-0122 cut a 41° corner by 7.6 mm): at the
+    /// corner, the old leg's samples and a few stray ones 15 mm on past a gap
+    /// made a "corner" 12 mm ahead, which sent the camera straight on.
+    #[test]
+    fn runs_across_a_wide_gap_are_no_corner() {
+        let mut pts: Vec<[f64; 2]> = (0..30).map(|k| [k as f64 * 0.5, 0.0]).collect();
+        let u = [40f64.to_radians().cos(), 40f64.to_radians().sin()];
+        pts.extend((0..4).map(|k| [30.0 + 0.5 * k as f64 * u[0], 3.0 + 0.5 * k as f64 * u[1]]));
+        assert!(two_segments(&pts, 20.0, 0.1, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default()).is_none());
     }
 
     #[test]
