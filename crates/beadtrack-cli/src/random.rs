@@ -207,4 +207,13 @@ mod tests {
     fn a_noisy_crater_is_no_corner() {
         assert_eq!(class_of(1, 131), None);
     }
+
+    /// Regression (random plates 1-0041 and 2-0029, past the end): the
+    /// crater's rounded end bent the last samples into a "new leg" under a
+    /// width long, and the camera turned onto it.
+    #[test]
+    fn a_crater_bend_is_no_new_leg() {
+        assert_eq!(class_of(1, 41), None);
+        assert_eq!(class_of(2, 29), None);
+    }
 }

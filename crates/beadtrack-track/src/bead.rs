@@ -1813,7 +1813,9 @@ impl BeadTracker {
         let rss: f64 = points.iter().map(|p| arc.locate(*p).1.powi(2)).sum();
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
         let c = two_segments(points, rss, sigma, 12f64.to_radians(), 4, 0.3, &mut self.shape.segments)?;
-        (arc.locate(c.at_mm).0 > -(0.25 * self.width_mm).max(0.5)).then_some(c)
+        // The new leg seen for three quarters of a width at least: a
+        // crater's rounded end (half a width) bends the last samples too.
+        (arc.locate(c.at_mm).0 > -(0.25 * self.width_mm).max(0.5) && c.seen_mm >= 0.75 * self.width_mm).then_some(c)
     }
 
     /// The grey level at `p` (workobject mm), the mean of five samples
