@@ -1746,17 +1746,32 @@ impl BeadTracker {
             );
         }
         // The camera is back on bead it passed: it has closed the loop.
-        if let Some(foot) = self.track_foot
+        let close = if let Some(foot) = self.track_foot
             && self.track.seen_before(foot, before)
         {
-            return Some(0.0);
-        }
-        samples
-            .iter()
-            .map(|s| (arc.locate(s.mm).0, s.mm))
-            .filter(|(a, p)| *a > 0.5 * self.width_mm && self.track.seen_before(*p, before))
-            .map(|(a, _)| a)
-            .min_by(f64::total_cmp)
+            0.0
+        } else {
+            samples
+                .iter()
+                .map(|s| (arc.locate(s.mm).0, s.mm))
+                .filter(|(a, p)| *a > 0.5 * self.width_mm && self.track.seen_before(*p, before))
+                .map(|(a, _)| a)
+                .min_by(f64::total_cmp)?
+        };
+        // Back on the old track, a closed bead (a full circle) closes where
+        // the track began: the old track's near edge is a cell or two before
+        // it. (Old track only seen ahead may be a bead's end near its start.)
+        let w = self.width_mm;
+        let start = self
+            .track
+            .start_mm
+            .map(|p| arc.locate(p))
+            .filter(|&(s0, lat)| close == 0.0 && lat.abs() <= w.max(1.0) && s0.abs() <= 2.0 * w + 2.0);
+        Some(match start {
+            Some((s0, _)) if s0 > 0.25 * w => s0,
+            Some(_) => 0.0,
+            None => close,
+        })
     }
 
     /// Whether the bead goes on, fainter, past arc length `t` along `arc`

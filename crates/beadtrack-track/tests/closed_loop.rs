@@ -291,3 +291,45 @@ fn a_sharp_corner_of_a_wide_bead_in_a_small_view_is_turned() {
         }
     }
 }
+
+/// A full circle of radius `r_mm` and `width_mm` starting at `start_deg`, the camera at its start.
+fn circle_plate(r_mm: f64, width_mm: f64, start_deg: f64) -> String {
+    let t = start_deg.to_radians();
+    let (x, y) = (100.0 + r_mm * t.cos(), 75.0 + r_mm * t.sin());
+    format!(
+        r#"
+name = "circle"
+description = "test plate"
+[plate]
+width_mm = 200.0
+height_mm = 150.0
+[[beads]]
+path = {{ kind = "arc", center = [100.0, 75.0], radius_mm = {r_mm}, start_deg = {start_deg}, end_deg = {} }}
+width_mm = {width_mm}
+[start]
+x_mm = {x:.2}
+y_mm = {y:.2}
+"#,
+        start_deg + 360.0
+    )
+}
+
+/// Regression (random plates 1-0031, 1-0040, 1-0184, 2-0049 and 2-0150
+/// stopped 2.3 to 3.4 mm short of their start): back on the old track the
+/// camera stopped at its near edge, a cell or two before where it began.
+#[test]
+fn a_full_circle_stops_after_one_lap_within_2_mm_of_its_start() {
+    for (r_mm, width_mm, start_deg) in [(25.0, 4.0, 0.0), (30.0, 5.0, 100.0), (40.0, 6.0, 250.0)] {
+        let (steps, stop, _) = run(&circle_plate(r_mm, width_mm, start_deg), BeadConfig::default(), 1);
+        let start = &steps[0].1;
+        let last = &steps.last().expect("steps").1;
+        let (p0, p1) = (steps[0].0.pose, steps.last().expect("steps").0.pose);
+        let back = (p1.x_mm - p0.x_mm).hypot(p1.y_mm - p0.y_mm);
+        let case = format!("r {r_mm}, {width_mm} mm wide, from {start_deg}°");
+        assert!(matches!(stop, StopReason::BeadEnd { .. }), "{case}: {stop:?}");
+        assert!(back < 2.0, "{case}: stopped {back:.2} mm from where it began");
+        assert!(last.offset_mm < 1.0 && start.offset_mm < 1.0, "{case}: off the bead");
+        let travelled = steps.last().expect("steps").0.decision.travelled_mm;
+        assert!(travelled > 0.9 * std::f64::consts::TAU * r_mm, "{case}: one lap, not {travelled:.1} mm");
+    }
+}
