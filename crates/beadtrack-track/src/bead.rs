@@ -1116,7 +1116,7 @@ impl BeadTracker {
             // mid-move, 70 % there, has not landed) and 50 % across it
             // (execution errors of 10 % and more are common, `eval
             // --faults`), and never under 1 mm: a short correction lands
-            // with the robot's absolute error (0.2 mm a axis and more), and
+            // with the robot's absolute error (0.2 mm an axis and more), and
             // a landed move taken for pending makes the next command repeat
             // it. j = 0 is nearer for a robot that has not moved.
             let mut sum = [0.0, 0.0];
@@ -1783,10 +1783,12 @@ impl BeadTracker {
         let w = self.width_mm;
         let width_px = w / m;
         let step = (width_px / 12.0).clamp(0.5, 8.0);
-        let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
+        let n_side = ((1.25 * width_px) / step + 4.0).ceil() as usize;
         let tol = self.cfg.width_tolerance;
-        let mut found = Vec::new();
-        let (mut in_view, mut lats, mut contrasts) = (0, Vec::new(), Vec::new());
+        // Four profiles: fixed arrays, and the branch probes' feature buffer.
+        let mut found = std::mem::take(&mut self.shape.found);
+        let (mut in_view, mut hits) = (0, 0usize);
+        let (mut lats, mut contrasts) = ([0.0f64; 4], [0.0f64; 4]);
         for k in 1..=4 {
             let sk = t + 0.75 * f64::from(k) * w;
             let p = arc.point_at(sk);
@@ -1795,7 +1797,7 @@ impl BeadTracker {
                 continue;
             }
             in_view += 1;
-            sample_line(img, px.sub(view.roi), view.dir_px(arc.normal_at(sk)), n, step, &mut self.line);
+            sample_line(img, px.sub(view.roi), view.dir_px(arc.normal_at(sk)), n_side, step, &mut self.line);
             features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, &mut found);
             if let Some(f) = found
                 .iter()
@@ -1804,19 +1806,21 @@ impl BeadTracker {
                     let wmm = f.width * step * m;
                     wmm <= w * tol && wmm >= w / tol
                 })
-                .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()))
+                .min_by(|a, b| (a.position - n_side as f64).abs().total_cmp(&(b.position - n_side as f64).abs()))
             {
-                let lat = (f.position - n as f64) * step * m;
+                let lat = (f.position - n_side as f64) * step * m;
                 if lat.abs() <= 0.5 * w {
-                    lats.push(lat);
-                    contrasts.push(f.contrast);
+                    (lats[hits], contrasts[hits]) = (lat, f.contrast);
+                    hits += 1;
                 }
             }
         }
+        self.shape.found = found;
+        let lats = &lats[..hits];
         let spread =
             lats.iter().copied().fold(f64::NEG_INFINITY, f64::max) - lats.iter().copied().fold(f64::INFINITY, f64::min);
-        (in_view >= 3 && 4 * lats.len() >= 3 * in_view && lats.len() >= 3 && spread <= 0.3 * w)
-            .then(|| median(contrasts))
+        (in_view >= 3 && 4 * hits >= 3 * in_view && hits >= 3 && spread <= 0.3 * w)
+            .then(|| median_in(&mut contrasts[..hits]))
     }
 
     /// A corner among the frame's samples (all of them, outliers of one arc
