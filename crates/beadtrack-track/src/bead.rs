@@ -897,9 +897,10 @@ impl BeadTracker {
                 r.samples.len() as f64 * median(r.samples.iter().map(|s| s.contrast).collect()) * (-d_mm / reach).exp();
             if tracing::enabled!(tracing::Level::TRACE) {
                 tracing::trace!(
-                    "TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0}",
+                    "TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0} contrast {:.1} d_mm {d_mm:.2} reach {reach:.2}",
                     w.width_px,
-                    r.samples.len()
+                    r.samples.len(),
+                    median(r.samples.iter().map(|s| s.contrast).collect())
                 );
             }
             if best.is_none_or(|(_, b_start, b_q)| (start, quality) > (b_start, b_q)) {
@@ -1525,10 +1526,13 @@ impl BeadTracker {
                         // plate edge or clamp stays on the plate. One that
                         // stayed put while the camera came nearer ends the bead.
                         let p = arc.point_at(t);
-                        let fixed = self.occluded_tip.is_some_and(|(q, travel)| {
-                            (p[0] - q[0]).hypot(p[1] - q[1]) <= (0.25 * self.width_mm).max(0.5)
-                                && self.travelled_mm - travel >= 1.0
-                        });
+                        // (Or the camera comes no nearer: its aim, the last
+                        // sample, is within a least move.)
+                        let fixed = s_max < self.cfg.min_increment_mm
+                            || self.occluded_tip.is_some_and(|(q, travel)| {
+                                (p[0] - q[0]).hypot(p[1] - q[1]) <= (0.25 * self.width_mm).max(0.5)
+                                    && self.travelled_mm - travel >= 1.0
+                            });
                         let faint = if fixed { self.goes_on_faintly(img, &view, &arc, t) } else { None };
                         if let Some(c) = faint {
                             // A shadow: the bead goes on, fainter. Learn its contrast there.
@@ -1550,11 +1554,20 @@ impl BeadTracker {
                                     end_is_final = true;
                                 }
                             }
-                        } else if self
-                            .occluded_tip
-                            .is_none_or(|(q, _)| (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5))
-                        {
-                            self.occluded_tip = Some((p, self.travelled_mm));
+                        } else {
+                            // A corner may lie before the dark.
+                            if let [Some(c), None] | [None, Some(c)] = self.branches(img, &view, &arc, s_max, top, base) {
+                                d.rejected.push_fmt(format_args!(
+                                    "corner before a dark zone: the bead turns by {:.0}°",
+                                    c.turn_rad.to_degrees()
+                                ));
+                                turn = Some(c);
+                            }
+                            if self.occluded_tip.is_none_or(|(q, _)| {
+                                (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5)
+                            }) {
+                                self.occluded_tip = Some((p, self.travelled_mm));
+                            }
                         }
                     }
                 }
