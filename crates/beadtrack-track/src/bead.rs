@@ -47,6 +47,10 @@ use crate::filter::{Arc, ArcFit, BeadFilter, FilterConfig, FitScratch, fit_arc, 
 use crate::shape::{Corner, SegmentScratch, Track, two_segments};
 use crate::thesis::StopReason;
 
+/// The longest gap in a bead bridged (mm): a bead's gaps are short (a
+/// missed stretch of weld); past this, a bead in line is another bead.
+const GAP_MAX_MM: f64 = 15.0;
+
 /// What lies past a bead's last sample along its axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Past {
@@ -1549,9 +1553,18 @@ impl BeadTracker {
                                     turn = Some(c);
                                 }
                                 _ => {
-                                    d.rejected.push("the bead runs into the plate's edge (or a clamp): it ends there");
-                                    end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
-                                    end_is_final = true;
+                                    if let Some(c) = self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm) {
+                                        d.rejected.push_fmt(format_args!(
+                                            "a gap: the bead goes on {:.1} mm past its tip",
+                                            c.seen_mm
+                                        ));
+                                        turn = Some(c);
+                                    } else {
+                                        d.rejected
+                                            .push("the bead runs into the plate's edge (or a clamp): it ends there");
+                                        end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
+                                        end_is_final = true;
+                                    }
                                 }
                             }
                         } else {
@@ -1575,8 +1588,18 @@ impl BeadTracker {
                     [None, None] => {
                         if let Past::Tip(t) | Past::Bright(t) = past {
                             // The bead gives way to plate, or to something
-                            // bright that is no branch of it: it ends.
-                            end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
+                            // bright that is no branch of it: it ends, unless
+                            // it goes on past a gap.
+                            match self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm) {
+                                Some(c) if matches!(past, Past::Tip(_)) => {
+                                    d.rejected.push_fmt(format_args!(
+                                        "a gap: the bead goes on {:.1} mm past its tip",
+                                        c.seen_mm
+                                    ));
+                                    turn = Some(c);
+                                }
+                                _ => end_s = Some(t - self.cfg.end_inset_widths * self.width_mm),
+                            }
                         } else if close_s.is_some() {
                             end_s = close_s;
                             end_is_final = true;
@@ -2139,6 +2162,147 @@ impl BeadTracker {
                 }
             }
         }
+        (self.shape.found, self.shape.hits, self.shape.best) = (found, hits, best_pts);
+        out
+    }
+
+    /// The bead going on past a gap from its tip at arc length `t` along
+    /// `arc`: straight probes up to 40° off the heading, each read by
+    /// profiles every half width from one width to [`GAP_MAX_MM`] (a third
+    /// of the view at most) past the tip, for a ridge of the bead's width and levels (as
+    /// [`BeadTracker::branches`]). A probe's far side is its first run of
+    /// four hits in a row (three where the view cuts it); the probe with the longest run (then the nearest
+    /// far side) wins, and its line through the run is the way on, from the
+    /// tip. A far side on bead tracked before `before_mm` of travel is the
+    /// bead closing on itself, no way on. `None` if no probe sees a far side
+    /// in view.
+    #[allow(clippy::too_many_arguments)]
+    fn bridge(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        t: f64,
+        top: f64,
+        base: f64,
+        before_mm: f64,
+    ) -> Option<Corner> {
+        let m = self.calib.mm_per_px;
+        let w = self.width_mm;
+        if !(w.is_finite() && w > 0.0) {
+            return None;
+        }
+        let at = arc.point_at(t);
+        let heading = arc.heading_at(t);
+        let tol = self.cfg.width_tolerance;
+        let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
+        let level_tol = 0.6 * (top - base).abs().max(2.0);
+        let width_px = w / m;
+        let step = (width_px / 12.0).clamp(0.5, 8.0);
+        let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
+        // A gap bridged is at most a third of the view's shorter side (a
+        // longer one looks like the end, docs/scenarios.md "Random plates").
+        let reach_mm = GAP_MAX_MM.min(view.w.min(view.h) * m / 3.0);
+        let n_dist = ((reach_mm + 4.0 * w) / (0.5 * w)).ceil() as usize;
+        let mut found = std::mem::take(&mut self.shape.found);
+        let mut hits = std::mem::take(&mut self.shape.hits);
+        let mut best_pts = std::mem::take(&mut self.shape.best);
+        // (run length, far side distance)
+        let mut best: Option<(usize, f64)> = None;
+        for k in 0..=16 {
+            let phi = heading + (-40.0 + 5.0 * f64::from(k)).to_radians();
+            let u = [phi.cos(), phi.sin()];
+            let normal = [-u[1], u[0]];
+            hits.clear();
+            let mut far: Option<f64> = None;
+            let mut cut = false;
+            let (mut off_lo, mut off_hi) = (0.0f64, 0.0f64);
+            for j in 0..n_dist {
+                let dist = (1.0 + 0.5 * j as f64) * w;
+                let q = [at[0] + dist * u[0], at[1] + dist * u[1]];
+                let qpx = view.to_px(q);
+                if view.border(qpx) < self.cfg.end_margin_px + 0.5 * width_px {
+                    cut = true;
+                    break;
+                }
+                sample_line(img, qpx.sub(view.roi), view.dir_px(normal), n, step, &mut self.line);
+                features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, &mut found);
+                let ridge = found
+                    .iter()
+                    .filter(|f| f.kind == FeatureKind::Ridge)
+                    .filter(|f| {
+                        let wmm = f.width * step * m;
+                        f.contrast >= min_contrast
+                            && (f.top - top).abs() <= level_tol
+                            && (f.base - base).abs() <= level_tol
+                            && wmm <= w * tol
+                            && wmm >= w / tol
+                    })
+                    .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
+                let hit = ridge.map(|f| (f.position - n as f64) * step * m).filter(|off| off.abs() <= 0.6 * w);
+                match hit {
+                    Some(off) => {
+                        if hits.is_empty() {
+                            far = Some(dist);
+                            (off_lo, off_hi) = (off, off);
+                        }
+                        if hits.len() < 4 {
+                            (off_lo, off_hi) = (off_lo.min(off), off_hi.max(off));
+                        }
+                        hits.push([q[0] + off * normal[0], q[1] + off * normal[1]]);
+                        if hits.len() >= 8 {
+                            break;
+                        }
+                    }
+                    // A run of four ends the probe; a shorter one was noise.
+                    None if hits.len() >= 4 => break,
+                    None => {
+                        hits.clear();
+                        far = None;
+                    }
+                }
+                if far.is_none() && dist > reach_mm + w {
+                    break;
+                }
+            }
+            // Four hits in a row (two widths of bead), or three the view cuts.
+            // The first four lie along the probe: a bead's far side runs on in line, a
+            // wide bright band (a table, a fixture) crossed at a slant drifts.
+            let Some(d_far) =
+                far.filter(|_| (hits.len() >= 4 || (cut && hits.len() >= 3)) && off_hi - off_lo <= 0.3 * w)
+            else {
+                continue;
+            };
+            if self.progress_mm > before_mm && hits.iter().any(|&p| self.track.seen_before(p, before_mm)) {
+                continue;
+            }
+            if tracing::enabled!(tracing::Level::TRACE) {
+                tracing::trace!(
+                    "BRIDGE frame {} phi {:.0} far {d_far:.2} run {}",
+                    self.images,
+                    -40.0 + 5.0 * f64::from(k),
+                    hits.len()
+                );
+            }
+            if best.is_none_or(|(r, d)| hits.len() > r || (hits.len() == r && d_far < d)) {
+                best = Some((hits.len(), d_far));
+                best_pts.clear();
+                best_pts.extend_from_slice(&hits);
+            }
+        }
+        let out = best.map(|_| {
+            // The way on: from the tip through the far side's run.
+            let last = best_pts[best_pts.len() - 1];
+            let u = {
+                let (dx, dy) = (last[0] - at[0], last[1] - at[1]);
+                let l = dx.hypot(dy).max(1e-9);
+                [dx / l, dy / l]
+            };
+            let tvec = [heading.cos(), heading.sin()];
+            let turn = (tvec[0] * u[1] - tvec[1] * u[0]).atan2(tvec[0] * u[0] + tvec[1] * u[1]);
+            let seen = (last[0] - at[0]) * u[0] + (last[1] - at[1]) * u[1];
+            Corner { at_mm: at, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen }
+        });
         (self.shape.found, self.shape.hits, self.shape.best) = (found, hits, best_pts);
         out
     }

@@ -333,3 +333,41 @@ fn a_full_circle_stops_after_one_lap_within_2_mm_of_its_start() {
         assert!(travelled > 0.9 * std::f64::consts::TAU * r_mm, "{case}: one lap, not {travelled:.1} mm");
     }
 }
+
+/// A 2 mm bead with a 6 mm gap at `gap_at_mm` along a polyline turning
+/// `turn_deg` at 60 mm, the camera (320 × 256 at 0.1 mm/px) at its start.
+fn gap_corner_plate(turn_deg: f64, gap_at_mm: f64) -> String {
+    let t = turn_deg.to_radians();
+    let (x, y) = (80.0 + 50.0 * t.cos(), 40.0 + 50.0 * t.sin());
+    format!(
+        r#"
+name = "gap-corner"
+description = "test plate"
+[plate]
+width_mm = 200.0
+height_mm = 150.0
+[[beads]]
+path = {{ kind = "polyline", points = [[20.0, 40.0], [80.0, 40.0], [{x:.2}, {y:.2}]] }}
+width_mm = 2.0
+gaps = [{{ at_mm = {gap_at_mm}, length_mm = 6.0 }}]
+[start]
+x_mm = 24.0
+y_mm = 40.0
+"#
+    )
+}
+
+/// Regression (random plates 1-0195 and 2-0060 stopped with `bead_end` at a
+/// gap): where the bead turns within a gap, or curves, its far side lies off
+/// the prediction, and the tip was taken for the end. The tracker now looks
+/// past a tip for the bead going on (`bridge`).
+#[test]
+fn a_gap_where_the_bead_turns_is_crossed() {
+    for (turn_deg, gap_at_mm) in [(40.0, 57.0), (-35.0, 56.0)] {
+        let (steps, stop, _) = run(&gap_corner_plate(turn_deg, gap_at_mm), BeadConfig::default(), 1);
+        let last = &steps.last().expect("steps").1;
+        let case = format!("{turn_deg}° in a gap at {gap_at_mm} mm");
+        assert!(matches!(stop, StopReason::BeadEnd { .. }), "{case}: {stop:?}");
+        assert!(last.distance_to_end_mm.abs() < 2.0, "{case}: {:.2} mm from the end", last.distance_to_end_mm);
+    }
+}
