@@ -216,4 +216,21 @@ mod tests {
         assert_eq!(class_of(1, 41), None);
         assert_eq!(class_of(2, 29), None);
     }
+
+    /// Regression (random plate 2-0125, `small_increment` at a corner): a
+    /// tip before a dark zone was only remembered, never probed for a
+    /// corner, and the camera, aiming at its last sample, came no nearer.
+    #[test]
+    fn a_corner_before_a_dark_zone_the_camera_cannot_near_is_turned() {
+        assert_eq!(class_of(2, 125), None);
+    }
+
+    /// Regression (random plates 1-0195 and 2-0060, `bead_end` at a gap):
+    /// the far side lay off the prediction (a turn in the gap, a spline),
+    /// and the tip was taken for the end.
+    #[test]
+    fn a_gap_off_the_prediction_is_crossed() {
+        assert_eq!(class_of(1, 195), None);
+        assert_eq!(class_of(2, 60), None);
+    }
 }

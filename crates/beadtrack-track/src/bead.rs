@@ -981,6 +981,11 @@ impl BeadTracker {
             return None;
         }
         let ends = if prefer.is_none() { Some(self.run_ends(img, view, &arc, r)) } else { None };
+        if tracing::enabled!(tracing::Level::TRACE)
+            && let Some(e) = ends
+        {
+            tracing::trace!("ENDS {e:?} behind {}", e.ahead_is_behind());
+        }
         let arc = if ends.is_some_and(|e| e.ahead_is_behind()) {
             // The first-image rule says the bead goes the other way.
             let back = Arc {
@@ -1553,7 +1558,9 @@ impl BeadTracker {
                                     turn = Some(c);
                                 }
                                 _ => {
-                                    if let Some(c) = self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm) {
+                                    if let Some(c) =
+                                        self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm)
+                                    {
                                         d.rejected.push_fmt(format_args!(
                                             "a gap: the bead goes on {:.1} mm past its tip",
                                             c.seen_mm
@@ -1569,16 +1576,18 @@ impl BeadTracker {
                             }
                         } else {
                             // A corner may lie before the dark.
-                            if let [Some(c), None] | [None, Some(c)] = self.branches(img, &view, &arc, s_max, top, base) {
+                            if let [Some(c), None] | [None, Some(c)] = self.branches(img, &view, &arc, s_max, top, base)
+                            {
                                 d.rejected.push_fmt(format_args!(
                                     "corner before a dark zone: the bead turns by {:.0}°",
                                     c.turn_rad.to_degrees()
                                 ));
                                 turn = Some(c);
                             }
-                            if self.occluded_tip.is_none_or(|(q, _)| {
-                                (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5)
-                            }) {
+                            if self
+                                .occluded_tip
+                                .is_none_or(|(q, _)| (p[0] - q[0]).hypot(p[1] - q[1]) > (0.25 * self.width_mm).max(0.5))
+                            {
                                 self.occluded_tip = Some((p, self.travelled_mm));
                             }
                         }
