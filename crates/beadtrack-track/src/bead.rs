@@ -878,8 +878,8 @@ impl BeadTracker {
         // The first frame: the camera was put at the bead's start. Of the
         // strongest few candidates the profiles confirm, one whose run of
         // samples starts at a crater under the camera is the bead; among
-        // those (or, without one, among all) the best read: samples ×
-        // contrast × nearness to the camera. (A plate strip between dark
+        // those (or, without one, among all) the best read: samples (but
+        // the shorter side's) × contrast × nearness to the camera. (A plate strip between dark
         // table, a lamp's edge region or a clamp's are ridges too, but
         // nothing starts under the camera.)
         if tracing::enabled!(tracing::Level::TRACE) {
@@ -893,15 +893,31 @@ impl BeadTracker {
             let Some(w) = widths[i].filter(|w| w.width_px >= MIN_BEAD_PX) else { continue };
             let tried = self.try_chain(&chains[i], w.width_px, stages, view, None, r);
             (self.width_mm, self.contrast) = learned;
-            let Some((_, start)) = tried else { continue };
-            // The camera was put on the bead: a farther candidate reads worse.
+            let Some((arc, start)) = tried else { continue };
+            // The camera was put on the bead: a farther candidate reads
+            // worse, and one with the camera off its toe far worse (a plate
+            // strip's axis far off is not near for being wide).
             let d_mm = chains[i].nearest(centre).map_or(f64::INFINITY, |(_, d)| d) * m;
             let reach = 1.0 + 0.5 * w.width_px * m;
-            let quality =
-                r.samples.len() as f64 * median(r.samples.iter().map(|s| s.contrast).collect()) * (-d_mm / reach).exp();
+            let off_toe_mm = (d_mm - 0.5 * w.width_px * m).max(0.0);
+            // And at its start: the bead goes on to one side of the camera
+            // (or both, where it closes on itself), and the shorter side past
+            // the start crater's reach does not count: a ridge through the
+            // view (a plate strip, a machining groove, a lamp's edge) gains
+            // nothing from running both ways.
+            let band = 1.0 + 0.5 * w.width_px * m;
+            let (mut fore, mut aft) = (0usize, 0usize);
+            for sm in &r.samples {
+                let (a, _) = arc.locate(sm.mm);
+                fore += usize::from(a > band);
+                aft += usize::from(a < -band);
+            }
+            let quality = (r.samples.len() - fore.min(aft)) as f64
+                * median(r.samples.iter().map(|s| s.contrast).collect())
+                * (-d_mm / reach - off_toe_mm / 1.5).exp();
             if tracing::enabled!(tracing::Level::TRACE) {
                 tracing::trace!(
-                    "TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0} contrast {:.1} d_mm {d_mm:.2} reach {reach:.2}",
+                    "TRY chain {i} width {:.1} start {start} samples {} quality {quality:.0} contrast {:.1} d_mm {d_mm:.2} fore {fore} aft {aft}",
                     w.width_px,
                     r.samples.len(),
                     median(r.samples.iter().map(|s| s.contrast).collect())
