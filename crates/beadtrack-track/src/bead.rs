@@ -2106,8 +2106,21 @@ impl BeadTracker {
                 // Widths of the hits, and how many lie in a darker zone.
                 let (mut widths, mut faint) = ([0.0f64; 9], 0usize);
                 hits.clear();
+                // Every half width from one width out; where the view holds
+                // fewer than three of those (a wide bead in a small view),
+                // every quarter width from three quarters (still clear of
+                // the bead's own toe).
+                let fits = |d: f64| {
+                    let q = [at[0] + d * w * u[0], at[1] + d * w * u[1]];
+                    view.border(view.to_px(q)) >= self.cfg.end_margin_px + 0.5 * width_px
+                };
+                let (first, pitch) = if (0..9).filter(|&j| fits(1.0 + 0.5 * f64::from(j))).count() < 3 {
+                    (0.75, 0.25)
+                } else {
+                    (1.0, 0.5)
+                };
                 for j in 0..9 {
-                    let dist = (1.0 + 0.5 * f64::from(j)) * w;
+                    let dist = (first + pitch * f64::from(j)) * w;
                     let q = [at[0] + dist * u[0], at[1] + dist * u[1]];
                     let qpx = view.to_px(q);
                     if view.border(qpx) < self.cfg.end_margin_px + 0.5 * width_px {

@@ -248,7 +248,7 @@ fn plates_it_has_never_seen_are_tracked_to_their_end() {
 
 /// A 2.5 mm bead turning by `turn_deg` at (70, 40), seen 16 × 12.8 mm: the
 /// bead is a fifth of the view high.
-fn corner_plate(turn_deg: f64) -> String {
+fn corner_plate(turn_deg: f64, width_mm: f64) -> String {
     let t = turn_deg.to_radians();
     let (x, y) = (70.0 + 50.0 * t.cos(), 40.0 + 50.0 * t.sin());
     format!(
@@ -263,7 +263,7 @@ width_px = 160
 height_px = 128
 [[beads]]
 path = {{ kind = "polyline", points = [[20.0, 40.0], [70.0, 40.0], [{x:.2}, {y:.2}]] }}
-width_mm = 2.5
+width_mm = {width_mm}
 [start]
 x_mm = 24.0
 y_mm = 40.0
@@ -274,20 +274,24 @@ y_mm = 40.0
 /// Regression (random plates 2-0033 and 2-0185, corners taken for the
 /// bead's end): the corner probes read 1.5 to 5.25 widths out, so a bead a
 /// fifth of the view wide left fewer than three profiles in view past a
-/// sharp corner. (At a quarter of the view and more it still stops there:
-/// docs/tracker.md, known limits.)
+/// sharp corner. And at a quarter of the view and more (3.2 and 3.8 mm in
+/// this 12.8 mm view), with profiles every half width from one width out,
+/// fewer than three fit in view: they are now read every quarter width from
+/// three quarters out where that happens.
 #[test]
 fn a_sharp_corner_of_a_wide_bead_in_a_small_view_is_turned() {
-    for turn_deg in [60.0, 75.0, 90.0] {
-        let plate = corner_plate(turn_deg);
-        for seed in 0..2 {
-            let (steps, stop, _) = run(&plate, BeadConfig::default(), seed);
-            let last = &steps.last().expect("steps").1;
-            let max = steps[1..].iter().map(|(_, t)| t.offset_mm).fold(0.0, f64::max);
-            let case = format!("{turn_deg}°, seed {seed}");
-            assert!(matches!(stop, StopReason::BeadEnd { .. }), "{case}: {stop:?}");
-            assert!(last.distance_to_end_mm.abs() < 2.0, "{case}: {:.2} mm from the end", last.distance_to_end_mm);
-            assert!(max < 2.5, "{case}: {max:.2} mm off at worst");
+    for width_mm in [2.5, 3.2, 3.8] {
+        for turn_deg in [60.0, 75.0, 90.0] {
+            let plate = corner_plate(turn_deg, width_mm);
+            for seed in 0..2 {
+                let (steps, stop, _) = run(&plate, BeadConfig::default(), seed);
+                let last = &steps.last().expect("steps").1;
+                let max = steps[1..].iter().map(|(_, t)| t.offset_mm).fold(0.0, f64::max);
+                let case = format!("{width_mm} mm, {turn_deg}°, seed {seed}");
+                assert!(matches!(stop, StopReason::BeadEnd { .. }), "{case}: {stop:?}");
+                assert!(last.distance_to_end_mm.abs() < 2.0, "{case}: {:.2} mm from the end", last.distance_to_end_mm);
+                assert!(max < 2.5, "{case}: {max:.2} mm off at worst");
+            }
         }
     }
 }
