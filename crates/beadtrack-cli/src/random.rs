@@ -233,4 +233,14 @@ mod tests {
         assert_eq!(class_of(1, 195), None);
         assert_eq!(class_of(2, 60), None);
     }
+
+    /// Regression (random plates 1-0028, 2-0032 and 2-0091, `bead_end` at a
+    /// corner): the camera went to a corner seen ahead, then read along the
+    /// old leg; the new leg's samples there read as a jump or as nothing.
+    #[test]
+    fn a_corner_arrived_at_is_followed_along_its_new_leg() {
+        assert_eq!(class_of(1, 28), None);
+        assert_eq!(class_of(2, 32), None);
+        assert_eq!(class_of(2, 91), None);
+    }
 }

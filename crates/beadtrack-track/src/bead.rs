@@ -607,6 +607,9 @@ pub struct BeadTracker {
     /// travel then: a fixed occluder (a plate edge) or one that moves with
     /// the camera (the lamp).
     occluded_tip: Option<([f64; 2], f64)>,
+    /// The corner the last move went to: arrived there, the new leg is read
+    /// too.
+    corner_next: Option<Corner>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -648,6 +651,7 @@ impl BeadTracker {
             shape: ShapeBuffers::default(),
             end_seen: None,
             occluded_tip: None,
+            corner_next: None,
         }
     }
 
@@ -1357,6 +1361,34 @@ impl BeadTracker {
             let (ds, _) = f.arc.locate(here);
             f.advance(ds);
         }
+        // Arrived at a corner: the way on is the leg with more bead ahead
+        // (along the old one, the new leg's samples read as a jump, and a
+        // search went on straight). The new leg needs twice the old's
+        // samples and three times a frame's least: at a bead's end, where
+        // the old leg has none, a false corner finds a few on texture.
+        if let (Some(f), Some(c)) = (predicted.as_mut(), self.corner_next.take())
+            && (here[0] - c.at_mm[0]).hypot(here[1] - c.at_mm[1]) <= (0.5 * self.width_mm).max(1.0)
+        {
+            let leg = Arc { origin_mm: c.at_mm, heading_rad: c.heading_rad, curvature_per_mm: 0.0 };
+            let mut nf = BeadFilter::new(self.cfg.filter, leg, [0.3 * self.width_mm.max(0.5), 0.1, 0.02]);
+            nf.reorigin(leg.locate(here).0);
+            let half_w = 0.5 * self.width_mm;
+            let ahead = |r: &Reading, a: &Arc| r.samples.iter().filter(|s| a.locate(s.mm).0 > half_w).count();
+            let window = self.window_mm();
+            let old_arc = f.arc;
+            self.read(&stages.median, &view, &old_arc, Some(f), window, acquisition);
+            let n_old = ahead(acquisition, &old_arc);
+            let new_arc = nf.arc;
+            self.read(&stages.median, &view, &new_arc, Some(&nf), window, acquisition);
+            let n_new = ahead(acquisition, &new_arc);
+            if tracing::enabled!(tracing::Level::TRACE) {
+                tracing::trace!("ARRIVED frame {} old {n_old} new {n_new}", self.images);
+            }
+            if n_new >= (3 * self.cfg.min_samples).max(2 * n_old) {
+                *f = nf;
+                d.rejected.push("at the corner: the new leg");
+            }
+        }
         let mut reading: Option<(Arc, &Reading)> = None;
         let mut acquired = false;
         if let Some(f) = predicted.as_ref() {
@@ -1725,7 +1757,10 @@ impl BeadTracker {
             None => (filter, arc),
         };
         let target = match (turn, did_turn) {
-            (Some(c), false) if goal >= arc.locate(c.at_mm).0 - 1e-9 => c.at_mm,
+            (Some(c), false) if goal >= arc.locate(c.at_mm).0 - 1e-9 => {
+                self.corner_next = Some(c);
+                c.at_mm
+            }
             _ => arc.point_at(goal),
         };
         d.end_estimate_mm = end_s.map(|e| arc.point_at(e));
