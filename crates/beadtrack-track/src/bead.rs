@@ -1647,8 +1647,13 @@ impl BeadTracker {
                             // The bead gives way to plate, or to something
                             // bright that is no branch of it: it ends, unless
                             // it goes on past a gap.
-                            match self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm) {
-                                Some(c) if matches!(past, Past::Tip(_)) => {
+                            let bridged = if matches!(past, Past::Tip(_)) {
+                                self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm)
+                            } else {
+                                None
+                            };
+                            match bridged {
+                                Some(c) => {
                                     d.rejected.push_fmt(format_args!(
                                         "a gap: the bead goes on {:.1} mm past its tip",
                                         c.seen_mm
@@ -2114,7 +2119,6 @@ impl BeadTracker {
         let w = self.width_mm;
         let at = arc.point_at(s_last);
         let heading = arc.heading_at(s_last);
-        let tol = self.cfg.width_tolerance;
         let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
         // A branch of this bead has its levels: its crest near the bead's,
         // its flanks on the same plate (a plate's corner between a dark
@@ -2122,11 +2126,12 @@ impl BeadTracker {
         let level_tol = 0.6 * (top - base).abs().max(2.0);
         // Or it runs into a darker zone (a lamp's, a shadow): flanks darker
         // than the bead's, a crest dimmer than its, and still a ridge.
-        let in_darker_zone =
-            |f: &ProfileFeature| f.base < base - level_tol && f.top < top && f.contrast >= self.cfg.min_contrast;
+        let least = self.cfg.min_contrast;
+        let in_darker_zone = |f: &ProfileFeature| f.base < base - level_tol && f.top < top && f.contrast >= least;
+        let on_plate = |f: &ProfileFeature| {
+            f.contrast >= min_contrast && (f.top - top).abs() <= level_tol && (f.base - base).abs() <= level_tol
+        };
         let width_px = w / m;
-        let step = (width_px / 12.0).clamp(0.5, 8.0);
-        let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
         let mut out = [None, None];
         let mut found = std::mem::take(&mut self.shape.found);
         let mut hits = std::mem::take(&mut self.shape.hits);
@@ -2157,32 +2162,17 @@ impl BeadTracker {
                 for j in 0..9 {
                     let dist = (first + pitch * f64::from(j)) * w;
                     let q = [at[0] + dist * u[0], at[1] + dist * u[1]];
-                    let qpx = view.to_px(q);
-                    if view.border(qpx) < self.cfg.end_margin_px + 0.5 * width_px {
+                    let Some(hit) =
+                        self.probe_ridge(img, view, q, normal, &mut found, |f| on_plate(f) || in_darker_zone(f))
+                    else {
                         continue;
-                    }
+                    };
                     in_view += 1;
-                    sample_line(img, qpx.sub(view.roi), view.dir_px(normal), n, step, &mut self.line);
-                    features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, &mut found);
-                    let ridge = found
-                        .iter()
-                        .filter(|f| f.kind == FeatureKind::Ridge)
-                        .filter(|f| {
-                            let wmm = f.width * step * m;
-                            let on_plate = f.contrast >= min_contrast
-                                && (f.top - top).abs() <= level_tol
-                                && (f.base - base).abs() <= level_tol;
-                            wmm <= w * tol && wmm >= w / tol && (on_plate || in_darker_zone(f))
-                        })
-                        .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
-                    if let Some(f) = ridge {
-                        let off = (f.position - n as f64) * step * m;
-                        if off.abs() <= 0.6 * w {
-                            widths[hits.len()] = f.width;
-                            faint += usize::from(in_darker_zone(f) && (f.base - base).abs() > level_tol);
-                            hits.push([q[0] + off * normal[0], q[1] + off * normal[1]]);
-                            contrast_sum += f.contrast;
-                        }
+                    if let Some((off, f)) = hit {
+                        widths[hits.len()] = f.width;
+                        faint += usize::from(in_darker_zone(&f) && (f.base - base).abs() > level_tol);
+                        hits.push([q[0] + off * normal[0], q[1] + off * normal[1]]);
+                        contrast_sum += f.contrast;
                     }
                 }
                 // A leg in a darker zone is a bead by its steady width (a
@@ -2239,6 +2229,43 @@ impl BeadTracker {
         out
     }
 
+    /// One probe profile across `normal` at `q` (workobject mm), read for a
+    /// ridge of the learned width that `accept` takes: `None` when `q` lies
+    /// within the border margin; else the one nearest the profile's middle,
+    /// within 0.6 widths of it, as its offset along `normal` (mm) and its
+    /// feature. (Shared by the corner and gap probes.)
+    fn probe_ridge(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        q: [f64; 2],
+        normal: [f64; 2],
+        found: &mut Vec<ProfileFeature>,
+        accept: impl Fn(&ProfileFeature) -> bool,
+    ) -> Option<Option<(f64, ProfileFeature)>> {
+        let m = self.calib.mm_per_px;
+        let w = self.width_mm;
+        let width_px = w / m;
+        let qpx = view.to_px(q);
+        if view.border(qpx) < self.cfg.end_margin_px + 0.5 * width_px {
+            return None;
+        }
+        let step = (width_px / 12.0).clamp(0.5, 8.0);
+        let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
+        let tol = self.cfg.width_tolerance;
+        sample_line(img, qpx.sub(view.roi), view.dir_px(normal), n, step, &mut self.line);
+        features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, found);
+        let ridge = found
+            .iter()
+            .filter(|f| f.kind == FeatureKind::Ridge)
+            .filter(|f| {
+                let wmm = f.width * step * m;
+                wmm <= w * tol && wmm >= w / tol && accept(f)
+            })
+            .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
+        Some(ridge.map(|f| ((f.position - n as f64) * step * m, *f)).filter(|(off, _)| off.abs() <= 0.6 * w))
+    }
+
     /// The bead going on past a gap from its tip at arc length `t` along
     /// `arc`: straight probes up to 40° off the heading, each read by
     /// profiles every half width from one width to [`GAP_MAX_MM`] (a third
@@ -2267,12 +2294,11 @@ impl BeadTracker {
         }
         let at = arc.point_at(t);
         let heading = arc.heading_at(t);
-        let tol = self.cfg.width_tolerance;
         let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
         let level_tol = 0.6 * (top - base).abs().max(2.0);
-        let width_px = w / m;
-        let step = (width_px / 12.0).clamp(0.5, 8.0);
-        let n = ((1.25 * width_px) / step + 4.0).ceil() as usize;
+        let on_plate = |f: &ProfileFeature| {
+            f.contrast >= min_contrast && (f.top - top).abs() <= level_tol && (f.base - base).abs() <= level_tol
+        };
         // A gap bridged is at most a third of the view's shorter side (a
         // longer one looks like the end, docs/scenarios.md "Random plates").
         let reach_mm = GAP_MAX_MM.min(view.w.min(view.h) * m / 3.0);
@@ -2293,28 +2319,12 @@ impl BeadTracker {
             for j in 0..n_dist {
                 let dist = (1.0 + 0.5 * j as f64) * w;
                 let q = [at[0] + dist * u[0], at[1] + dist * u[1]];
-                let qpx = view.to_px(q);
-                if view.border(qpx) < self.cfg.end_margin_px + 0.5 * width_px {
+                let Some(hit) = self.probe_ridge(img, view, q, normal, &mut found, on_plate) else {
                     cut = true;
                     break;
-                }
-                sample_line(img, qpx.sub(view.roi), view.dir_px(normal), n, step, &mut self.line);
-                features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, &mut found);
-                let ridge = found
-                    .iter()
-                    .filter(|f| f.kind == FeatureKind::Ridge)
-                    .filter(|f| {
-                        let wmm = f.width * step * m;
-                        f.contrast >= min_contrast
-                            && (f.top - top).abs() <= level_tol
-                            && (f.base - base).abs() <= level_tol
-                            && wmm <= w * tol
-                            && wmm >= w / tol
-                    })
-                    .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
-                let hit = ridge.map(|f| (f.position - n as f64) * step * m).filter(|off| off.abs() <= 0.6 * w);
+                };
                 match hit {
-                    Some(off) => {
+                    Some((off, _)) => {
                         if hits.is_empty() {
                             far = Some(dist);
                             (off_lo, off_hi) = (off, off);
