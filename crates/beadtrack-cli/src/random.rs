@@ -243,4 +243,35 @@ mod tests {
         assert_eq!(class_of(2, 32), None);
         assert_eq!(class_of(2, 91), None);
     }
+
+    /// Regression (random plates 1-0097, 2-0009 and 2-0067, `bead_end` at a
+    /// corner into a lamp's dark zone): the corner probes counted the dark
+    /// profiles past the new leg's first millimetres as seen and empty, so
+    /// the leg's hits fell short of three in four.
+    #[test]
+    fn a_corner_whose_new_leg_runs_into_the_dark_is_turned() {
+        assert_eq!(class_of(1, 97), None);
+        assert_eq!(class_of(2, 9), None);
+        assert_eq!(class_of(2, 67), None);
+    }
+
+    /// Regression (random plate 1-0064, `bead_end` at a gap): the gap's far
+    /// side lay at the view's edge, too little of it in view to bridge, and
+    /// the camera stopped at the near tip. It now looks past the end first.
+    #[test]
+    fn a_gap_whose_far_side_the_view_cuts_is_looked_past() {
+        assert_eq!(class_of(1, 64), None);
+    }
+
+    /// Regression (random plates 1-0018, 1-0082, 2-0089 and 2-0171, "went
+    /// past the end" by 2.5 to 2.8 mm): a wide bead's rounded end still gave
+    /// samples, narrower, up to half a width past its end, and the camera
+    /// aimed at the last of them before coming back to the end.
+    #[test]
+    fn a_wide_beads_rounded_end_is_not_overshot() {
+        assert_eq!(class_of(1, 18), None);
+        assert_eq!(class_of(1, 82), None);
+        assert_eq!(class_of(2, 89), None);
+        assert_eq!(class_of(2, 171), None);
+    }
 }

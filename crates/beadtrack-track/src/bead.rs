@@ -51,6 +51,12 @@ use crate::thesis::StopReason;
 /// missed stretch of weld); past this, a bead in line is another bead.
 const GAP_MAX_MM: f64 = 15.0;
 
+/// The longest gap bridged in `view` (mm): [`GAP_MAX_MM`], or a third of
+/// the view's shorter side.
+fn gap_reach_mm(view: &View, mm_per_px: f64) -> f64 {
+    GAP_MAX_MM.min(view.w.min(view.h) * mm_per_px / 3.0)
+}
+
 /// What lies past a bead's last sample along its axis.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Past {
@@ -610,6 +616,9 @@ pub struct BeadTracker {
     /// The corner the last move went to: arrived there, the new leg is read
     /// too.
     corner_next: Option<Corner>,
+    /// The last gap probe saw bead past the tip, in line, where the view's
+    /// edge cut it short of a far side: worth a look past the end.
+    gap_at_border: bool,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -652,6 +661,7 @@ impl BeadTracker {
             end_seen: None,
             occluded_tip: None,
             corner_next: None,
+            gap_at_border: false,
         }
     }
 
@@ -1542,8 +1552,16 @@ impl BeadTracker {
         // The bead is runs of samples a slice or two apart; a sample alone
         // (or two) is noise that happens to lie on the axis, as past the
         // bead's end on a noisy table.
+        let raw_max = along.last().copied();
         keep_runs(along, (2.5 * self.cfg.slice_px * m).max(0.3 * self.width_mm), 4);
         let s_max = along.last().copied().unwrap_or(0.0);
+        // Bead on the axis past a gap, too short a run to keep because the
+        // view's edge cuts it: a far side half in view.
+        let far_run_at_border = raw_max.is_some_and(|a| {
+            a > s_max + 0.5 * self.width_mm
+                && a <= s_max + gap_reach_mm(&view, m) + 2.0 * self.width_mm
+                && r.view_end_mm.is_some_and(|e| a >= arc.locate(e).0 - 3.0 * self.cfg.slice_px * m)
+        });
         if close_s == Some(0.0) {
             d.rejected.push("back on bead already tracked: the bead closed on itself here");
             self.filter = Some(filter);
@@ -1564,6 +1582,9 @@ impl BeadTracker {
         // An end at a junction or where the bead closes on itself is final:
         // no probe past it for more of this bead.
         let mut end_is_final = false;
+        // An end whose gap probe ran into the view's edge on bead: look past
+        // it before stopping there.
+        let mut peek_past_end = false;
         if turn.is_none() {
             let room =
                 self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
@@ -1660,7 +1681,11 @@ impl BeadTracker {
                                     ));
                                     turn = Some(c);
                                 }
-                                _ => end_s = Some(t - self.cfg.end_inset_widths * self.width_mm),
+                                _ => {
+                                    peek_past_end =
+                                        matches!(past, Past::Tip(_)) && (self.gap_at_border || far_run_at_border);
+                                    end_s = Some(t - self.cfg.end_inset_widths * self.width_mm);
+                                }
                             }
                         } else if close_s.is_some() {
                             end_s = close_s;
@@ -1737,7 +1762,16 @@ impl BeadTracker {
                 }
             }
             (None, None) => {
-                let g = lookahead.min(s_max).max(0.0);
+                // Not onto the narrowing run of samples at the last ones:
+                // a wide bead's rounded end, half a width past its end.
+                let s_full = samples
+                    .iter()
+                    .filter(|sm| sm.width_mm >= 0.8 * self.width_mm)
+                    .map(|sm| arc.locate(sm.mm).0)
+                    .filter(|&a| a <= s_max)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                let aim_max = if s_max - s_full <= 0.5 * self.width_mm { s_full } else { s_max };
+                let g = lookahead.min(aim_max).max(0.0);
                 let near = along.iter().any(|&a| (a - g).abs() <= 1.5 * self.cfg.slice_px * m);
                 match along.iter().find(|&&a| a > g) {
                     Some(&beyond) if !near => beyond,
@@ -1787,13 +1821,20 @@ impl BeadTracker {
                 return;
             }
             return match d.end_estimate_mm {
-                Some(e) if self.cfg.end_probe_mm > 0.0 && !end_is_final => {
-                    // Probe past the end, then come back to it.
-                    let step = self.search_step(&view).min(self.cfg.end_probe_mm);
+                Some(e) if (self.cfg.end_probe_mm > 0.0 || peek_past_end) && !end_is_final => {
+                    // Probe past the end, then come back to it: as far as
+                    // set, or over the longest gap bridged and two widths.
+                    let probe_mm = if self.cfg.end_probe_mm > 0.0 {
+                        self.cfg.end_probe_mm
+                    } else {
+                        d.rejected.push("bead at the view's edge past the tip: a gap? looking past it");
+                        gap_reach_mm(&view, self.calib.mm_per_px) + 2.0 * self.width_mm
+                    };
+                    let step = self.search_step(&view).min(probe_mm);
                     let (s_end, _) = arc.locate(e);
                     let mut waypoints = std::mem::take(&mut self.spare_waypoints);
                     waypoints.clear();
-                    for k in multiples(step, self.cfg.end_probe_mm) {
+                    for k in multiples(step, probe_mm) {
                         waypoints.push(arc.point_at(s_end + k));
                     }
                     waypoints.push(e);
@@ -2167,6 +2208,12 @@ impl BeadTracker {
                     else {
                         continue;
                     };
+                    // A profile dark where no ridge shows (a lamp's dark
+                    // zone, a table) is occluded, as out of view: the leg
+                    // may run on into it.
+                    if hit.is_none() && self.level_at(img, view, q, normal) < base - 0.5 * (top - base).abs().max(1.0) {
+                        continue;
+                    }
                     in_view += 1;
                     if let Some((off, f)) = hit {
                         widths[hits.len()] = f.width;
@@ -2301,7 +2348,8 @@ impl BeadTracker {
         };
         // A gap bridged is at most a third of the view's shorter side (a
         // longer one looks like the end, docs/scenarios.md "Random plates").
-        let reach_mm = GAP_MAX_MM.min(view.w.min(view.h) * m / 3.0);
+        let reach_mm = gap_reach_mm(view, m);
+        self.gap_at_border = false;
         let n_dist = ((reach_mm + 4.0 * w) / (0.5 * w)).ceil() as usize;
         let mut found = std::mem::take(&mut self.shape.found);
         let mut hits = std::mem::take(&mut self.shape.hits);
@@ -2351,9 +2399,17 @@ impl BeadTracker {
             // Four hits in a row (two widths of bead), or three the view cuts.
             // The first four lie along the probe: a bead's far side runs on in line, a
             // wide bright band (a table, a fixture) crossed at a slant drifts.
-            let Some(d_far) =
-                far.filter(|_| (hits.len() >= 4 || (cut && hits.len() >= 3)) && off_hi - off_lo <= 0.3 * w)
-            else {
+            let in_line = off_hi - off_lo <= 0.3 * w;
+            let Some(d_far) = far.filter(|_| (hits.len() >= 4 || (cut && hits.len() >= 3)) && in_line) else {
+                // A run the view's edge cuts short of a far side.
+                if cut
+                    && in_line
+                    && far.is_some_and(|d| d <= reach_mm + w)
+                    && !hits.is_empty()
+                    && !(self.progress_mm > before_mm && hits.iter().any(|&p| self.track.seen_before(p, before_mm)))
+                {
+                    self.gap_at_border = true;
+                }
                 continue;
             };
             if self.progress_mm > before_mm && hits.iter().any(|&p| self.track.seen_before(p, before_mm)) {
