@@ -2210,7 +2210,9 @@ impl BeadTracker {
                     };
                     // A profile dark where no ridge shows (a lamp's dark
                     // zone, a table) is occluded, as out of view: the leg
-                    // may run on into it.
+                    // may run on into it. (Darker also by half the flanks'
+                    // level, to pass over a lamp's falloff, traded two
+                    // random plates for two.)
                     if hit.is_none() && self.level_at(img, view, q, normal) < base - 0.5 * (top - base).abs().max(1.0) {
                         continue;
                     }
