@@ -1006,6 +1006,16 @@ impl BeadTracker {
         }
         let window = 1.5 * self.width_mm.max(width_mm);
         self.read(img, view, &arc, None, window, r);
+        if tracing::enabled!(tracing::Level::TRACE) {
+            tracing::trace!(
+                "CONFIRM width {width_mm:.2} samples {} profiles {} wrong width {} faint {} steps {}",
+                r.samples.len(),
+                r.profiles,
+                r.width_rejected,
+                r.contrast_rejected,
+                r.steps
+            );
+        }
         if r.samples.len() < self.cfg.min_samples {
             (self.width_mm, self.contrast) = learned;
             return None;
