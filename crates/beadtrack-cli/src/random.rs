@@ -274,4 +274,14 @@ mod tests {
         assert_eq!(class_of(2, 89), None);
         assert_eq!(class_of(2, 171), None);
     }
+
+    /// Regression (random plates 1-0101 and 1-0128, "jumped to another
+    /// bead"): a second bead laid in line 25 mm and more past the first's end
+    /// was in view, and its samples on the axis were read as the far side of
+    /// a gap, longer than any gap the probes bridge.
+    #[test]
+    fn a_collinear_bead_past_the_end_is_not_a_gaps_far_side() {
+        assert_eq!(class_of(1, 101), None);
+        assert_eq!(class_of(1, 128), None);
+    }
 }

@@ -1564,6 +1564,22 @@ impl BeadTracker {
         // bead's end on a noisy table.
         let raw_max = along.last().copied();
         keep_runs(along, (2.5 * self.cfg.slice_px * m).max(0.3 * self.width_mm), 4);
+        // Bead on the axis past a space longer than any gap bridged, after
+        // a tip with plate past it, is another bead laid in line (a gap is
+        // at most [`GAP_MAX_MM`] or a third of the view, or `end_probe_mm`
+        // where set for longer gaps): this one ends there. (A space with no
+        // tip is a faint stretch of this bead.)
+        let space_max = gap_reach_mm(&view, m).max(self.cfg.end_probe_mm) + self.width_mm;
+        if let Some(k) = (1..along.len()).find(|&k| along[k] > 0.0 && along[k] - along[k - 1] > space_max) {
+            let (near_max, far_min) = (along[k - 1], along[k]);
+            let top = Work::median_of(values, samples, |s| s.top);
+            let base = Work::median_of(values, samples, |s| s.base);
+            let room =
+                self.cfg.end_confirm_mm.min(far_min - near_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
+            if matches!(self.end_past(img, &view, &arc, near_max, 1.0, top, base, room), Past::Tip(_)) {
+                along.truncate(k);
+            }
+        }
         let s_max = along.last().copied().unwrap_or(0.0);
         // Bead on the axis past a gap, too short a run to keep because the
         // view's edge cuts it: a far side half in view.
