@@ -284,4 +284,13 @@ mod tests {
         assert_eq!(class_of(1, 101), None);
         assert_eq!(class_of(1, 128), None);
     }
+
+    /// Regression (random plate 2-0131, mean offset 0.91 mm): a 110 mm view
+    /// held three legs of a polyline. Two segments fit to all the samples
+    /// found no corner, the arc through them all ran 2 mm off the leg
+    /// ahead, and the camera landed there.
+    #[test]
+    fn a_second_corner_in_a_large_view_is_found() {
+        assert_eq!(class_of(2, 131), None);
+    }
 }

@@ -1997,12 +1997,59 @@ impl BeadTracker {
     fn corner_in(&mut self, arc: &Arc, r: &Reading, points: &mut Vec<[f64; 2]>) -> Option<Corner> {
         points.clear();
         points.extend(r.samples.iter().map(|s| s.mm));
-        let rss: f64 = points.iter().map(|p| arc.locate(*p).1.powi(2)).sum();
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
-        let c = two_segments(points, rss, sigma, 12f64.to_radians(), 4, 0.3, &mut self.shape.segments)?;
-        // The new leg seen for three quarters of a width at least: a
-        // crater's rounded end (half a width) bends the last samples too.
-        (arc.locate(c.at_mm).0 > -(0.25 * self.width_mm).max(0.5) && c.seen_mm >= 0.75 * self.width_mm).then_some(c)
+        let behind = -(0.25 * self.width_mm).max(0.5);
+        // A large view can hold more than one corner: two segments fit to
+        // all the samples then find the one behind the camera, or none.
+        // The corner that matters is the first ahead, so fit again to the
+        // samples past the one found, or (where the arc fits them all
+        // poorly) to those ahead of the camera.
+        let (mut refit, mut past_behind) = (false, false);
+        for _ in 0..3 {
+            let n = points.len() as f64;
+            let rss: f64 = points.iter().map(|p| arc.locate(*p).1.powi(2)).sum();
+            let c = two_segments(points, rss, sigma, 12f64.to_radians(), 4, 0.3, &mut self.shape.segments);
+            match c {
+                // Fit again, the two runs must fit: stray samples past the
+                // end fit no two lines.
+                Some(_) if refit && self.shape.segments.rss_mm2() > 9.0 * sigma * sigma * n => return None,
+                Some(c) if arc.locate(c.at_mm).0 > behind => {
+                    let (s_c, lat) = arc.locate(c.at_mm);
+                    // Past a corner the axis has not taken, the next lies off the axis.
+                    if past_behind && lat.abs() > (0.5 * self.width_mm).max(12f64.to_radians().tan() * s_c.abs()) {
+                        return None;
+                    }
+                    if tracing::enabled!(tracing::Level::TRACE) {
+                        tracing::trace!(
+                            "CORNER frame {} refit {refit} samples {n} at {s_c:.2} turn {:.0} seen {:.2}",
+                            self.images,
+                            c.turn_rad.to_degrees(),
+                            c.seen_mm
+                        );
+                    }
+                    // The new leg seen for three quarters of a width at least: a
+                    // crater's rounded end (half a width) bends the last samples too.
+                    return (c.seen_mm >= 0.75 * self.width_mm).then_some(c);
+                }
+                Some(c) => {
+                    let s_c = arc.locate(c.at_mm).0;
+                    points.retain(|p| arc.locate(*p).0 > s_c + 0.5 * self.width_mm);
+                    past_behind = true;
+                }
+                None if !refit && rss >= 4.0 * sigma * sigma * n => points.retain(|p| arc.locate(*p).0 > behind),
+                None => return None,
+            }
+            refit = true;
+            // Stray samples past the end are sparse: the bead's are one a slice.
+            let (lo, hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                let s = arc.locate(*p).0;
+                (lo.min(s), hi.max(s))
+            });
+            if (points.len() as f64) * self.cfg.slice_px * self.calib.mm_per_px < 0.6 * (hi - lo) {
+                return None;
+            }
+        }
+        None
     }
 
     /// The grey level at `p` (workobject mm), the mean of five samples

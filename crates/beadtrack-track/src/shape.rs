@@ -26,7 +26,14 @@ pub struct Corner {
 
 /// Reusable memory of [`two_segments`].
 #[derive(Debug, Clone, Default)]
-pub struct SegmentScratch(Vec<Sums>);
+pub struct SegmentScratch(Vec<Sums>, f64);
+
+impl SegmentScratch {
+    /// The two runs' residual sum of squares (mm²) at the last corner found.
+    pub fn rss_mm2(&self) -> f64 {
+        self.1
+    }
+}
 
 /// Running sums of points, for total-least-squares lines of any run.
 #[derive(Debug, Clone, Copy, Default)]
@@ -119,6 +126,7 @@ pub fn two_segments(
         }
     }
     let (rss, b) = best?;
+    scratch.1 = rss;
     if rss > gain * arc_rss_mm2 {
         return None;
     }
