@@ -568,6 +568,27 @@ struct ShapeBuffers {
     best: Vec<[f64; 2]>,
 }
 
+/// A bead's crest and flank levels, as read near its last samples.
+#[derive(Debug, Clone, Copy)]
+struct BeadLevels {
+    top: f64,
+    base: f64,
+    /// The least contrast of more of this bead.
+    min_contrast: f64,
+    /// How far a ridge's crest and flanks may lie from the bead's.
+    tol: f64,
+}
+
+impl BeadLevels {
+    /// A ridge on the same plate with the bead's levels: its crest near the
+    /// bead's, its flanks on the same plate.
+    fn on_plate(&self, f: &ProfileFeature) -> bool {
+        f.contrast >= self.min_contrast
+            && (f.top - self.top).abs() <= self.tol
+            && (f.base - self.base).abs() <= self.tol
+    }
+}
+
 /// The beadtrack tracker.
 #[derive(Debug, Clone)]
 pub struct BeadTracker {
@@ -1569,11 +1590,11 @@ impl BeadTracker {
         // at most [`GAP_MAX_MM`] or a third of the view, or `end_probe_mm`
         // where set for longer gaps): this one ends there. (A space with no
         // tip is a faint stretch of this bead.)
+        let top = Work::median_of(values, samples, |s| s.top);
+        let base = Work::median_of(values, samples, |s| s.base);
         let space_max = gap_reach_mm(&view, m).max(self.cfg.end_probe_mm) + self.width_mm;
         if let Some(k) = (1..along.len()).find(|&k| along[k] > 0.0 && along[k] - along[k - 1] > space_max) {
             let (near_max, far_min) = (along[k - 1], along[k]);
-            let top = Work::median_of(values, samples, |s| s.top);
-            let base = Work::median_of(values, samples, |s| s.base);
             let room =
                 self.cfg.end_confirm_mm.min(far_min - near_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
             if matches!(self.end_past(img, &view, &arc, near_max, 1.0, top, base, room), Past::Tip(_)) {
@@ -1598,8 +1619,6 @@ impl BeadTracker {
         if close_s.is_some() {
             d.rejected.push("the bead ahead was tracked before: it closes on itself");
         }
-        let top = Work::median_of(values, samples, |s| s.top);
-        let base = Work::median_of(values, samples, |s| s.base);
         // A corner among the samples (a moderate turn the profiles still
         // cross), else what lies past the last sample: the end, a sharp
         // corner, or a junction.
@@ -2052,6 +2071,17 @@ impl BeadTracker {
         None
     }
 
+    /// The bead's levels, for telling more of it (a branch, a gap's far
+    /// side) from other ridges.
+    fn levels(&self, top: f64, base: f64) -> BeadLevels {
+        BeadLevels {
+            top,
+            base,
+            min_contrast: self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast),
+            tol: 0.6 * (top - base).abs().max(2.0),
+        }
+    }
+
     /// The grey level at `p` (workobject mm), the mean of five samples
     /// across `normal` within half a bead width; NaN outside the crop.
     fn level_at(&mut self, img: &Frame<u8>, view: &View, p: [f64; 2], normal: [f64; 2]) -> f64 {
@@ -2233,18 +2263,15 @@ impl BeadTracker {
         let w = self.width_mm;
         let at = arc.point_at(s_last);
         let heading = arc.heading_at(s_last);
-        let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
-        // A branch of this bead has its levels: its crest near the bead's,
-        // its flanks on the same plate (a plate's corner between a dark
-        // table and a lamp is a ridge too, at other levels).
-        let level_tol = 0.6 * (top - base).abs().max(2.0);
+        // A branch of this bead has its levels (a plate's corner between a
+        // dark table and a lamp is a ridge too, at other levels).
+        let levels = self.levels(top, base);
+        let level_tol = levels.tol;
+        let on_plate = |f: &ProfileFeature| levels.on_plate(f);
         // Or it runs into a darker zone (a lamp's, a shadow): flanks darker
         // than the bead's, a crest dimmer than its, and still a ridge.
         let least = self.cfg.min_contrast;
         let in_darker_zone = |f: &ProfileFeature| f.base < base - level_tol && f.top < top && f.contrast >= least;
-        let on_plate = |f: &ProfileFeature| {
-            f.contrast >= min_contrast && (f.top - top).abs() <= level_tol && (f.base - base).abs() <= level_tol
-        };
         let width_px = w / m;
         let mut out = [None, None];
         let mut found = std::mem::take(&mut self.shape.found);
@@ -2416,11 +2443,8 @@ impl BeadTracker {
         }
         let at = arc.point_at(t);
         let heading = arc.heading_at(t);
-        let min_contrast = self.cfg.min_contrast.max(self.cfg.contrast_fraction * self.contrast);
-        let level_tol = 0.6 * (top - base).abs().max(2.0);
-        let on_plate = |f: &ProfileFeature| {
-            f.contrast >= min_contrast && (f.top - top).abs() <= level_tol && (f.base - base).abs() <= level_tol
-        };
+        let levels = self.levels(top, base);
+        let on_plate = |f: &ProfileFeature| levels.on_plate(f);
         // A gap bridged is at most a third of the view's shorter side (a
         // longer one looks like the end, docs/scenarios.md "Random plates").
         let reach_mm = gap_reach_mm(view, m);
