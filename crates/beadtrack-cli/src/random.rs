@@ -293,4 +293,13 @@ mod tests {
     fn a_second_corner_in_a_large_view_is_found() {
         assert_eq!(class_of(2, 131), None);
     }
+
+    /// Regression (random plate 1-0193, "jumped to another bead"): at the
+    /// first frame a parallel bead 6 mm off, whose crater lay abreast of the
+    /// camera, counted as starting under it (the start was checked along
+    /// the run only), and beat the bead through the camera.
+    #[test]
+    fn a_start_abreast_of_the_camera_but_off_its_run_is_no_start() {
+        assert_eq!(class_of(1, 193), None);
+    }
 }

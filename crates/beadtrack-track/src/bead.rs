@@ -347,8 +347,9 @@ impl RunEnds {
     }
 
     /// Whether, oriented by [`RunEnds::ahead_is_behind`], the run starts at
-    /// a crater under the camera (within 2 mm and a bead width) and goes on
-    /// at least `min_run_mm` and three widths.
+    /// a crater abreast of the camera (within 2 mm and a bead width along
+    /// the run; the acquisition checks across it) and goes on at least
+    /// `min_run_mm` and three widths.
     fn starts_at_camera(&self, width_mm: f64, min_run_mm: f64) -> bool {
         let (start_tip, start_s) =
             if self.ahead_is_behind() { (self.ahead_tip, self.s_hi) } else { (self.behind_tip, self.s_lo) };
@@ -935,6 +936,11 @@ impl BeadTracker {
             let d_mm = chains[i].nearest(centre).map_or(f64::INFINITY, |(_, d)| d) * m;
             let reach = 1.0 + 0.5 * w.width_px * m;
             let off_toe_mm = (d_mm - 0.5 * w.width_px * m).max(0.0);
+            // A start under the camera: its crater within 2 mm and a width
+            // of the camera across the run too, not only along it (a run
+            // 30 mm off that starts abreast of the camera is another bead,
+            // or a scratch).
+            let start = start && arc.locate([view.pose.x_mm, view.pose.y_mm]).1.abs() <= 2.0 + w.width_px * m;
             // And at its start: the bead goes on to one side of the camera
             // (or both, where it closes on itself), and the shorter side past
             // the start crater's reach does not count: a ridge through the
