@@ -2024,6 +2024,7 @@ impl BeadTracker {
         points.extend(r.samples.iter().map(|s| s.mm));
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
         let behind = -(0.25 * self.width_mm).max(0.5);
+        let min_turn = 12f64.to_radians();
         // A large view can hold more than one corner: two segments fit to
         // all the samples then find the one behind the camera, or none.
         // The corner that matters is the first ahead, so fit again to the
@@ -2033,15 +2034,15 @@ impl BeadTracker {
         for _ in 0..3 {
             let n = points.len() as f64;
             let rss: f64 = points.iter().map(|p| arc.locate(*p).1.powi(2)).sum();
-            let c = two_segments(points, rss, sigma, 12f64.to_radians(), 4, 0.3, &mut self.shape.segments);
-            match c {
+            let found = two_segments(points, rss, sigma, min_turn, 4, 0.3, &mut self.shape.segments)
+                .map(|(c, runs_rss)| (c, runs_rss, arc.locate(c.at_mm)));
+            match found {
                 // Fit again, the two runs must fit: stray samples past the
                 // end fit no two lines.
-                Some(_) if refit && self.shape.segments.rss_mm2() > 9.0 * sigma * sigma * n => return None,
-                Some(c) if arc.locate(c.at_mm).0 > behind => {
-                    let (s_c, lat) = arc.locate(c.at_mm);
+                Some((_, runs_rss, _)) if refit && runs_rss > 9.0 * sigma * sigma * n => return None,
+                Some((c, _, (s_c, lat))) if s_c > behind => {
                     // Past a corner the axis has not taken, the next lies off the axis.
-                    if past_behind && lat.abs() > (0.5 * self.width_mm).max(12f64.to_radians().tan() * s_c.abs()) {
+                    if past_behind && lat.abs() > (0.5 * self.width_mm).max(min_turn.tan() * s_c.abs()) {
                         return None;
                     }
                     if tracing::enabled!(tracing::Level::TRACE) {
@@ -2056,8 +2057,7 @@ impl BeadTracker {
                     // crater's rounded end (half a width) bends the last samples too.
                     return (c.seen_mm >= 0.75 * self.width_mm).then_some(c);
                 }
-                Some(c) => {
-                    let s_c = arc.locate(c.at_mm).0;
+                Some((_, _, (s_c, _))) => {
                     points.retain(|p| arc.locate(*p).0 > s_c + 0.5 * self.width_mm);
                     past_behind = true;
                 }

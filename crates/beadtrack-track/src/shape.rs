@@ -26,14 +26,7 @@ pub struct Corner {
 
 /// Reusable memory of [`two_segments`].
 #[derive(Debug, Clone, Default)]
-pub struct SegmentScratch(Vec<Sums>, f64);
-
-impl SegmentScratch {
-    /// The two runs' residual sum of squares (mm²) at the last corner found.
-    pub fn rss_mm2(&self) -> f64 {
-        self.1
-    }
-}
+pub struct SegmentScratch(Vec<Sums>);
 
 /// Running sums of points, for total-least-squares lines of any run.
 #[derive(Debug, Clone, Copy, Default)]
@@ -94,7 +87,7 @@ fn intersect(p: [f64; 2], u: [f64; 2], q: [f64; 2], v: [f64; 2]) -> Option<[f64;
 /// points each whose residuals are less than `gain` times those of one arc
 /// (`arc_rss_mm2`), turned by at least `min_turn_rad`, meeting near the
 /// break, with the arc's own scatter at least `2 × sigma_mm` (an arc that
-/// fits needs no corner).
+/// fits needs no corner); with the two runs' residual sum of squares (mm²).
 pub fn two_segments(
     points: &[[f64; 2]],
     arc_rss_mm2: f64,
@@ -103,7 +96,7 @@ pub fn two_segments(
     min_run: usize,
     gain: f64,
     scratch: &mut SegmentScratch,
-) -> Option<Corner> {
+) -> Option<(Corner, f64)> {
     let n = points.len();
     if n < 2 * min_run || arc_rss_mm2 < 4.0 * sigma_mm * sigma_mm * n as f64 {
         return None;
@@ -126,7 +119,6 @@ pub fn two_segments(
         }
     }
     let (rss, b) = best?;
-    scratch.1 = rss;
     if rss > gain * arc_rss_mm2 {
         return None;
     }
@@ -158,7 +150,7 @@ pub fn two_segments(
     }
     let last = points[n - 1];
     let seen_mm = (last[0] - at[0]) * ub[0] + (last[1] - at[1]) * ub[1];
-    Some(Corner { at_mm: at, heading_rad: ub[1].atan2(ub[0]), turn_rad: turn, seen_mm })
+    Some((Corner { at_mm: at, heading_rad: ub[1].atan2(ub[0]), turn_rad: turn, seen_mm }, rss))
 }
 
 /// Where the bead has been seen: points on a grid of `cell_mm` cells, each
@@ -239,7 +231,7 @@ mod tests {
         for turn in [20.0, 40.0, 60.0] {
             let pts = polyline(turn, 21);
             // An arc through them leaves residuals of about a tenth of a mm or more.
-            let c = two_segments(&pts, 0.5, 0.02, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default())
+            let (c, _) = two_segments(&pts, 0.5, 0.02, 10f64.to_radians(), 4, 0.3, &mut SegmentScratch::default())
                 .expect("corner");
             assert!(c.at_mm[0].hypot(c.at_mm[1]) < 0.05, "{turn}: {c:?}");
             assert!((c.turn_rad.to_degrees() - turn).abs() < 0.5, "{turn}: {c:?}");
