@@ -61,10 +61,18 @@ sys.exit(0 if ok else 1)' "$out/emu.json"
   done
 done
 
+# Path correction moves the robot at the controller's pace, not a step a
+# frame: the run took 361 to 403 images (2026-12-21), and hit the
+# default cap of 400 once. The cap is a safety stop, not what is checked
+# (bead_end and the offsets are), so these runs get room: the shipped
+# config with the beadtrack cap at 1200.
+sed 's/^max_images = 400            # stop after this many images/max_images = 1200/' \
+  "$here/../../configs/track.toml" > "$out/egm-track.toml"
+grep -q '^max_images = 1200' "$out/egm-track.toml"
 for mod in abb_robot_client._egm_protobuf.egm_pb2 ABBRobotEGM._egm_protobuf.egm_pb2; do
   for mode in pose path; do
     echo "== ABB EGM: a controller on $mod ($mode) drives beadtrack track --robot egm://"
-    "$bt" track --robot egm://127.0.0.1:0 --egm-mode "$mode" --anchor-start --json --out "$out/egm-$mode" > "$out/egm.json" 2> "$out/egm.err" &
+    "$bt" track --robot egm://127.0.0.1:0 --egm-mode "$mode" --config "$out/egm-track.toml" --anchor-start --json --out "$out/egm-$mode" > "$out/egm.json" 2> "$out/egm.err" &
     tpid=$!
     port=$(wait_port "$out/egm.err")
     # seq1a's bead runs from (20, 85) to (280, 15) mm: -15.07 degrees.
