@@ -302,4 +302,17 @@ mod tests {
     fn a_start_abreast_of_the_camera_but_off_its_run_is_no_start() {
         assert_eq!(class_of(1, 193), None);
     }
+
+    /// Regression (random plates 1-0130, 1-0142 and 2-0195, "went past the
+    /// end" by 0.6 to 12 mm): near the bead's end, its last samples and a
+    /// stray ridge past the end (a few samples beyond plate, or one sample
+    /// far off the axis) fit two lines better than one arc, and the camera
+    /// turned onto a new leg that was not there. A corner now needs the bead
+    /// across its new leg, from the vertex on.
+    #[test]
+    fn a_stray_ridge_past_the_end_is_no_corner() {
+        assert_eq!(class_of(1, 130), None);
+        assert_eq!(class_of(1, 142), None);
+        assert_eq!(class_of(2, 195), None);
+    }
 }

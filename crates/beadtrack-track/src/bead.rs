@@ -1628,7 +1628,7 @@ impl BeadTracker {
         // A corner among the samples (a moderate turn the profiles still
         // cross), else what lies past the last sample: the end, a sharp
         // corner, or a junction.
-        let mut turn = if close_s.is_none() { self.corner_in(&arc, r, points) } else { None };
+        let mut turn = if close_s.is_none() { self.corner_in(img, &view, &arc, r, points) } else { None };
         let mut end_s = None;
         // An end at a junction or where the bead closes on itself is final:
         // no probe past it for more of this bead.
@@ -1972,6 +1972,17 @@ impl BeadTracker {
     /// on the axis in at least three of four profiles past `t`, at least
     /// `min_contrast`, laterally consistent. Its median contrast, if so.
     fn goes_on_faintly(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, t: f64) -> Option<f64> {
+        match self.bead_along(img, view, arc, t, 0.75 * self.width_mm) {
+            (in_view, found) if in_view >= 3 => found,
+            _ => None,
+        }
+    }
+
+    /// The probe of [`BeadTracker::goes_on_faintly`], at `t + k · spacing_mm`
+    /// for k = 1 to 4: how many of its four profiles lie in view, and the
+    /// ridges' median contrast if at least three of them (three quarters of
+    /// those in view) find it.
+    fn bead_along(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, t: f64, spacing_mm: f64) -> (usize, Option<f64>) {
         let m = self.calib.mm_per_px;
         let w = self.width_mm;
         let width_px = w / m;
@@ -1983,7 +1994,7 @@ impl BeadTracker {
         let (mut in_view, mut hits) = (0, 0usize);
         let (mut lats, mut contrasts) = ([0.0f64; 4], [0.0f64; 4]);
         for k in 1..=4 {
-            let sk = t + 0.75 * f64::from(k) * w;
+            let sk = t + f64::from(k) * spacing_mm;
             let p = arc.point_at(sk);
             let px = view.to_px(p);
             if view.border(px) < self.cfg.end_margin_px + 0.5 * width_px {
@@ -2012,14 +2023,23 @@ impl BeadTracker {
         let lats = &lats[..hits];
         let spread =
             lats.iter().copied().fold(f64::NEG_INFINITY, f64::max) - lats.iter().copied().fold(f64::INFINITY, f64::min);
-        (in_view >= 3 && 4 * hits >= 3 * in_view && hits >= 3 && spread <= 0.3 * w)
-            .then(|| median_in(&mut contrasts[..hits]))
+        (
+            in_view,
+            (4 * hits >= 3 * in_view && hits >= 3 && spread <= 0.3 * w).then(|| median_in(&mut contrasts[..hits])),
+        )
     }
 
     /// A corner among the frame's samples (all of them, outliers of one arc
     /// included) that one arc fits much worse than two lines, not behind
     /// the camera.
-    fn corner_in(&mut self, arc: &Arc, r: &Reading, points: &mut Vec<[f64; 2]>) -> Option<Corner> {
+    fn corner_in(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        r: &Reading,
+        points: &mut Vec<[f64; 2]>,
+    ) -> Option<Corner> {
         points.clear();
         points.extend(r.samples.iter().map(|s| s.mm));
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
@@ -2052,6 +2072,16 @@ impl BeadTracker {
                             c.turn_rad.to_degrees(),
                             c.seen_mm
                         );
+                    }
+                    // The bead runs on from the corner along the new leg: a
+                    // ridge of its width across the leg, in profiles from the
+                    // vertex on. The old leg's last samples and a stray ridge
+                    // past the bead's end (or one far sample off it) fit two
+                    // lines too, with plate between. Unless the leg leaves the
+                    // view: then the samples decide.
+                    let leg = Arc { origin_mm: c.at_mm, heading_rad: c.heading_rad, curvature_per_mm: 0.0 };
+                    if let (3.., None) = self.bead_along(img, view, &leg, 0.0, 0.75 * self.width_mm) {
+                        return None;
                     }
                     // The new leg seen for three quarters of a width at least: a
                     // crater's rounded end (half a width) bends the last samples too.
