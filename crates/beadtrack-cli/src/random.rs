@@ -315,4 +315,16 @@ mod tests {
         assert_eq!(class_of(1, 142), None);
         assert_eq!(class_of(2, 195), None);
     }
+
+    /// Regression (random plates 1-0155 and 2-0132, `bead_end` in the first
+    /// frames): the start crater under the camera was not read as a tip (on
+    /// 2-0132 a brighter table lies 4 mm past it), the far end of the run
+    /// was (a gap's near side), and the first-image rule set off toward the
+    /// start. A run that ends abreast of the camera on one side only now
+    /// starts there.
+    #[test]
+    fn a_run_that_ends_at_the_camera_starts_there() {
+        assert_eq!(class_of(1, 155), None);
+        assert_eq!(class_of(2, 132), None);
+    }
 }

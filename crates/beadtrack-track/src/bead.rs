@@ -337,7 +337,19 @@ impl RunEnds {
     /// the end that goes on (is cut); with both cut, the end nearer the
     /// border (the thesis's rule); with both craters, the one farther from
     /// the camera (it started at the other). True when that is behind.
-    fn ahead_is_behind(&self) -> bool {
+    ///
+    /// Before the tips, the camera's place: it was put at the start, so a
+    /// run that ends abreast of it (within 2 mm and a bead width) on one
+    /// side and goes on for three widths more on the other starts there,
+    /// tip or no tip (a crater near a brighter table reads as no tip).
+    fn ahead_is_behind(&self, width_mm: f64) -> bool {
+        let (near, far) = (2.0 + width_mm, 2.0 + 4.0 * width_mm);
+        if self.s_hi.abs() <= near && -self.s_lo >= far {
+            return true;
+        }
+        if self.s_lo.abs() <= near && self.s_hi >= far {
+            return false;
+        }
         match (self.ahead_tip, self.behind_tip) {
             (false, true) => false,
             (true, false) => true,
@@ -352,7 +364,7 @@ impl RunEnds {
     /// `min_run_mm` and three widths.
     fn starts_at_camera(&self, width_mm: f64, min_run_mm: f64) -> bool {
         let (start_tip, start_s) =
-            if self.ahead_is_behind() { (self.ahead_tip, self.s_hi) } else { (self.behind_tip, self.s_lo) };
+            if self.ahead_is_behind(width_mm) { (self.ahead_tip, self.s_hi) } else { (self.behind_tip, self.s_lo) };
         start_tip && start_s.abs() <= 2.0 + width_mm && self.s_hi - self.s_lo >= min_run_mm.max(3.0 * width_mm)
     }
 }
@@ -1051,9 +1063,9 @@ impl BeadTracker {
         if tracing::enabled!(tracing::Level::TRACE)
             && let Some(e) = ends
         {
-            tracing::trace!("ENDS {e:?} behind {}", e.ahead_is_behind());
+            tracing::trace!("ENDS {e:?} behind {}", e.ahead_is_behind(self.width_mm));
         }
-        let arc = if ends.is_some_and(|e| e.ahead_is_behind()) {
+        let arc = if ends.is_some_and(|e| e.ahead_is_behind(self.width_mm)) {
             // The first-image rule says the bead goes the other way.
             let back = Arc {
                 heading_rad: arc.heading_rad + std::f64::consts::PI,
