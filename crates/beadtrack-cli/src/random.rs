@@ -327,4 +327,15 @@ mod tests {
         assert_eq!(class_of(1, 155), None);
         assert_eq!(class_of(2, 132), None);
     }
+
+    /// Regression (random plate 2-0025, "left the bead at a corner" by
+    /// 7.6 mm): 5 mm before a 33° corner, one arc through both legs' samples
+    /// lay 1.16 mm off the prediction at the camera, over the 1 mm jump
+    /// limit; the frame was rejected as a jump and the search move went on
+    /// straight past the corner. The samples about the camera lay on the
+    /// prediction, and now that is no jump.
+    #[test]
+    fn a_corner_ahead_that_bends_the_fit_is_no_jump() {
+        assert_eq!(class_of(2, 25), None);
+    }
 }

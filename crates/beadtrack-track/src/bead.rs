@@ -1532,7 +1532,24 @@ impl BeadTracker {
             (Some(f), false) => {
                 let inn = f.innovation(fit);
                 let limit = (self.cfg.jump_sigma * inn.sigma_mm).max(self.cfg.jump_floor_mm);
-                if inn.lateral_mm.abs() > limit && self.rejected_in_row < self.cfg.max_rejected_frames {
+                // Unless the samples about the camera lie on the prediction:
+                // one arc through a corner a few millimetres ahead bends off
+                // the leg the camera is on, and that is no jump to another
+                // bead (whose samples lie off it about the camera too).
+                let on_prediction = |values: &mut Vec<f64>| {
+                    let (s_cam, _) = f.arc.locate(here);
+                    let reach = (2.0 * self.width_mm).max(3.0);
+                    values.clear();
+                    values.extend(samples.iter().filter_map(|sm| {
+                        let (a, lat) = f.arc.locate(sm.mm);
+                        ((a - s_cam).abs() <= reach).then_some(lat)
+                    }));
+                    values.len() >= self.cfg.min_samples && median_in(values).abs() <= limit
+                };
+                if inn.lateral_mm.abs() > limit
+                    && self.rejected_in_row < self.cfg.max_rejected_frames
+                    && !on_prediction(values)
+                {
                     self.rejected_in_row += 1;
                     self.filter = Some(f);
                     return self.lost(
