@@ -338,4 +338,15 @@ mod tests {
     fn a_corner_ahead_that_bends_the_fit_is_no_jump() {
         assert_eq!(class_of(2, 25), None);
     }
+
+    /// Regression (random plate 2-0033, "left the bead at a corner" by
+    /// 4.6 mm): past a 44° corner, the old leg near its vertex lay within
+    /// the new leg's window; one arc through both read the new leg 26° off,
+    /// and the next corner (72°, 6 mm ahead) was placed where that heading
+    /// met it, 5 mm short. Samples behind the vertex turned at are not read
+    /// as the new leg now.
+    #[test]
+    fn the_old_leg_behind_a_corner_is_not_read_as_the_new_one() {
+        assert_eq!(class_of(2, 33), None);
+    }
 }

@@ -650,6 +650,9 @@ pub struct BeadTracker {
     /// The corner the last move went to: arrived there, the new leg is read
     /// too.
     corner_next: Option<Corner>,
+    /// The last corner turned at (vertex, the new leg's heading): the old
+    /// leg behind it is no sample of the new one.
+    vertex_behind: Option<([f64; 2], f64)>,
     /// The last gap probe saw bead past the tip, in line, where the view's
     /// edge cut it short of a far side: worth a look past the end.
     gap_at_border: bool,
@@ -695,6 +698,7 @@ impl BeadTracker {
             end_seen: None,
             occluded_tip: None,
             corner_next: None,
+            vertex_behind: None,
             gap_at_border: false,
         }
     }
@@ -1445,6 +1449,7 @@ impl BeadTracker {
             }
             if n_new >= (3 * self.cfg.min_samples).max(2 * n_old) {
                 *f = nf;
+                self.vertex_behind = Some((c.at_mm, c.heading_rad));
                 d.rejected.push("at the corner: the new leg");
             }
         }
@@ -1454,6 +1459,19 @@ impl BeadTracker {
             let arc = f.arc;
             let r = along_prediction;
             self.read(&stages.median, &view, &arc, Some(f), self.window_mm(), r);
+            // Past a corner, the old leg near its vertex lies within the
+            // window of the new one's prediction, and one arc through both
+            // bends off the new leg (and cuts the next corner): samples
+            // behind the vertex are not read as the new leg.
+            if let Some((v, h)) = self.vertex_behind {
+                let (u, back) = ([h.cos(), h.sin()], 0.5 * self.width_mm);
+                let t = |p: [f64; 2]| (p[0] - v[0]) * u[0] + (p[1] - v[1]) * u[1];
+                if t(here) > 0.5 * view.w.hypot(view.h) * m {
+                    self.vertex_behind = None;
+                } else {
+                    r.samples.retain(|sm| t(sm.mm) >= -back);
+                }
+            }
             if r.samples.len() >= self.cfg.min_samples {
                 if self.beyond_frontier(&arc, r) {
                     reading = Some((arc, r));
@@ -1476,6 +1494,7 @@ impl BeadTracker {
                 if self.beyond_frontier(&arc, acquisition) {
                     reading = Some((arc, acquisition));
                     acquired = true;
+                    self.vertex_behind = None;
                 } else {
                     d.rejected.push("the bead found is the one behind, not a way on");
                 }
@@ -1838,6 +1857,7 @@ impl BeadTracker {
                     let (s_cam, _) = leg.locate(here);
                     f.reorigin(s_cam);
                     turned = Some(f);
+                    self.vertex_behind = Some((c.at_mm, c.heading_rad));
                     lookahead.min(c.seen_mm.max(self.cfg.min_increment_mm) - s_cam).max(0.0)
                 }
             }
