@@ -1436,7 +1436,18 @@ impl BeadTracker {
             let mut nf = BeadFilter::new(self.cfg.filter, leg, [0.3 * self.width_mm.max(0.5), 0.1, 0.02]);
             nf.reorigin(leg.locate(here).0);
             let half_w = 0.5 * self.width_mm;
-            let ahead = |r: &Reading, a: &Arc| r.samples.iter().filter(|s| a.locate(s.mm).0 > half_w).count();
+            // Samples ahead on each leg's axis: at a moderate turn the old
+            // leg's window holds the new leg's first millimetres too, off
+            // its axis.
+            let ahead = |r: &Reading, a: &Arc| {
+                r.samples
+                    .iter()
+                    .filter(|s| {
+                        let (along, lat) = a.locate(s.mm);
+                        along > half_w && lat.abs() <= half_w
+                    })
+                    .count()
+            };
             let window = self.window_mm();
             let old_arc = f.arc;
             self.read(&stages.median, &view, &old_arc, Some(f), window, acquisition);
