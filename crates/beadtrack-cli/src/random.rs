@@ -370,4 +370,16 @@ mod tests {
         assert_eq!(class_of(2, 130), None);
         assert_eq!(class_of(2, 137), None);
     }
+
+    /// Regression (random plates 1-0126 and 1-0144, "jumped to another
+    /// bead"): the bead ended on a second one (a T), whose near way the
+    /// samples or the sharp-turn probes read as a corner's new leg; the
+    /// camera turned onto the second bead. The bead across the vertex the
+    /// other way too now makes it a junction, where the policy (history)
+    /// stops.
+    #[test]
+    fn a_bead_that_ends_on_another_stops_at_the_tee() {
+        assert_eq!(class_of(1, 126), None);
+        assert_eq!(class_of(1, 144), None);
+    }
 }

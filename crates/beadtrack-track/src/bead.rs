@@ -653,6 +653,8 @@ pub struct BeadTracker {
     /// The last corner turned at (vertex, the new leg's heading): the old
     /// leg behind it is no sample of the new one.
     vertex_behind: Option<([f64; 2], f64)>,
+    /// The last junction seen where the bead ends on another (a T).
+    junction_at: Option<[f64; 2]>,
     /// The last gap probe saw bead past the tip, in line, where the view's
     /// edge cut it short of a far side: worth a look past the end.
     gap_at_border: bool,
@@ -699,6 +701,7 @@ impl BeadTracker {
             occluded_tip: None,
             corner_next: None,
             vertex_behind: None,
+            junction_at: None,
             gap_at_border: false,
         }
     }
@@ -1687,15 +1690,22 @@ impl BeadTracker {
         // A corner among the samples (a moderate turn the profiles still
         // cross), else what lies past the last sample: the end, a sharp
         // corner, or a junction.
-        let mut turn = if close_s.is_none() { self.corner_in(img, &view, &arc, r, points) } else { None };
+        let found = if close_s.is_none() { self.corner_in(img, &view, &arc, r, points) } else { None };
+        let mut turn = None;
         let mut end_s = None;
         // An end at a junction or where the bead closes on itself is final:
         // no probe past it for more of this bead.
         let mut end_is_final = false;
+        match found {
+            Some((c, None)) => turn = Some(c),
+            // The bead ends on another that runs both ways from the vertex.
+            Some((c, Some(other))) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, other),
+            None => {}
+        }
         // An end whose gap probe ran into the view's edge on bead: look past
         // it before stopping there.
         let mut peek_past_end = false;
-        if turn.is_none() {
+        if turn.is_none() && !end_is_final {
             let room =
                 self.cfg.end_confirm_mm.min(ahead_end - s_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
             let past_seen = self.end_past(img, &view, &arc, s_max, 1.0, top, base, room);
@@ -1729,13 +1739,16 @@ impl BeadTracker {
                         } else if fixed {
                             // Unless it turns away from the dark there, into the plate or a darker zone.
                             match self.branches(img, &view, &arc, s_max, top, base) {
-                                [Some(c), None] | [None, Some(c)] => {
-                                    d.rejected.push_fmt(format_args!(
-                                        "corner before a dark zone: the bead turns by {:.0}°",
-                                        c.turn_rad.to_degrees()
-                                    ));
-                                    turn = Some(c);
-                                }
+                                [Some(c), None] | [None, Some(c)] => match self.tee_other(img, &view, &c) {
+                                    Some(o) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, o),
+                                    None => {
+                                        d.rejected.push_fmt(format_args!(
+                                            "corner before a dark zone: the bead turns by {:.0}°",
+                                            c.turn_rad.to_degrees()
+                                        ));
+                                        turn = Some(c);
+                                    }
+                                },
                                 _ => {
                                     if let Some(c) =
                                         self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm)
@@ -1757,11 +1770,16 @@ impl BeadTracker {
                             // A corner may lie before the dark.
                             if let [Some(c), None] | [None, Some(c)] = self.branches(img, &view, &arc, s_max, top, base)
                             {
-                                d.rejected.push_fmt(format_args!(
-                                    "corner before a dark zone: the bead turns by {:.0}°",
-                                    c.turn_rad.to_degrees()
-                                ));
-                                turn = Some(c);
+                                match self.tee_other(img, &view, &c) {
+                                    Some(o) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, o),
+                                    None => {
+                                        d.rejected.push_fmt(format_args!(
+                                            "corner before a dark zone: the bead turns by {:.0}°",
+                                            c.turn_rad.to_degrees()
+                                        ));
+                                        turn = Some(c);
+                                    }
+                                }
                             }
                             if self
                                 .occluded_tip
@@ -1802,26 +1820,15 @@ impl BeadTracker {
                             end_is_final = true;
                         }
                     }
-                    [Some(c), None] | [None, Some(c)] => {
-                        d.rejected.push_fmt(format_args!("corner: the bead turns by {:.0}°", c.turn_rad.to_degrees()));
-                        turn = Some(c);
-                    }
-                    [Some(l), Some(rt)] => match self.cfg.policy {
-                        BeadPolicy::Left => {
-                            d.rejected.push("junction: policy left takes the left branch");
-                            turn = Some(l);
-                        }
-                        BeadPolicy::Right => {
-                            d.rejected.push("junction: policy right takes the right branch");
-                            turn = Some(rt);
-                        }
-                        BeadPolicy::History | BeadPolicy::Midline => {
-                            d.rejected.push("junction: the bead ends on another bead; policy history stops here");
-                            let at = [0.5 * (l.at_mm[0] + rt.at_mm[0]), 0.5 * (l.at_mm[1] + rt.at_mm[1])];
-                            end_s = Some(arc.locate(at).0);
-                            end_is_final = true;
+                    [Some(c), None] | [None, Some(c)] => match self.tee_other(img, &view, &c) {
+                        Some(o) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, o),
+                        None => {
+                            d.rejected
+                                .push_fmt(format_args!("corner: the bead turns by {:.0}°", c.turn_rad.to_degrees()));
+                            turn = Some(c);
                         }
                     },
+                    [Some(l), Some(rt)] => (turn, end_s, end_is_final) = self.junction(d, &arc, l, rt),
                 },
             }
         }
@@ -2099,7 +2106,7 @@ impl BeadTracker {
         arc: &Arc,
         r: &Reading,
         points: &mut Vec<[f64; 2]>,
-    ) -> Option<Corner> {
+    ) -> Option<(Corner, Option<Corner>)> {
         points.clear();
         points.extend(r.samples.iter().map(|s| s.mm));
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
@@ -2145,7 +2152,13 @@ impl BeadTracker {
                     }
                     // The new leg seen for three quarters of a width at least: a
                     // crater's rounded end (half a width) bends the last samples too.
-                    return (c.seen_mm >= 0.75 * self.width_mm).then_some(c);
+                    if c.seen_mm < 0.75 * self.width_mm {
+                        return None;
+                    }
+                    if let Some(other) = self.tee_other(img, view, &c) {
+                        return Some((c, Some(other)));
+                    }
+                    return Some((c, None));
                 }
                 Some((_, _, (s_c, _))) => {
                     points.retain(|p| arc.locate(*p).0 > s_c + 0.5 * self.width_mm);
@@ -2165,6 +2178,58 @@ impl BeadTracker {
             }
         }
         None
+    }
+
+    /// Where the bead turns by `c`, the other way of the bead it ends on, if
+    /// it ends on one (a T) rather than turns: a ridge of its width across
+    /// the vertex the other way too (three of four profiles from it). The
+    /// samples see the side the prediction's window reaches, and the probes
+    /// for a sharp turn look 20 to 110° off the heading: an oblique T's other
+    /// way lies beyond. Under 30° the old leg itself lies near the other
+    /// way. Once seen, a T stays one: arrived at it, the other way is read
+    /// along a heading estimated from fewer samples.
+    fn tee_other(&mut self, img: &Frame<u8>, view: &View, c: &Corner) -> Option<Corner> {
+        if c.turn_rad.abs() < 30f64.to_radians() {
+            return None;
+        }
+        let seen =
+            self.junction_at.is_some_and(|q| (q[0] - c.at_mm[0]).hypot(q[1] - c.at_mm[1]) <= self.width_mm.max(1.5));
+        let back = Arc { origin_mm: c.at_mm, heading_rad: c.heading_rad + std::f64::consts::PI, curvature_per_mm: 0.0 };
+        if !seen && !matches!(self.bead_along(img, view, &back, 0.0, 0.75 * self.width_mm), (3.., Some(_))) {
+            return None;
+        }
+        self.junction_at = Some(c.at_mm);
+        Some(Corner {
+            heading_rad: back.heading_rad,
+            turn_rad: c.turn_rad - std::f64::consts::PI.copysign(c.turn_rad),
+            ..*c
+        })
+    }
+
+    /// [`BeadTracker::junction`] with its two ways in either order.
+    fn junction_of(&self, d: &mut Decision, arc: &Arc, a: Corner, b: Corner) -> (Option<Corner>, Option<f64>, bool) {
+        if a.turn_rad > b.turn_rad { self.junction(d, arc, a, b) } else { self.junction(d, arc, b, a) }
+    }
+
+    /// At a junction (the bead ends on another that runs both ways, `l` to
+    /// the left and `rt` to the right): the branch the policy takes, or the
+    /// end there, final.
+    fn junction(&self, d: &mut Decision, arc: &Arc, l: Corner, rt: Corner) -> (Option<Corner>, Option<f64>, bool) {
+        match self.cfg.policy {
+            BeadPolicy::Left => {
+                d.rejected.push("junction: policy left takes the left branch");
+                (Some(l), None, false)
+            }
+            BeadPolicy::Right => {
+                d.rejected.push("junction: policy right takes the right branch");
+                (Some(rt), None, false)
+            }
+            BeadPolicy::History | BeadPolicy::Midline => {
+                d.rejected.push("junction: the bead ends on another bead; policy history stops here");
+                let at = [0.5 * (l.at_mm[0] + rt.at_mm[0]), 0.5 * (l.at_mm[1] + rt.at_mm[1])];
+                (None, Some(arc.locate(at).0), true)
+            }
+        }
     }
 
     /// The bead's levels, for telling more of it (a branch, a gap's far
