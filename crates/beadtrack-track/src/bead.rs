@@ -555,6 +555,8 @@ fn rank_chains(
 /// The narrowest bead acquired (half-height width, px): beads are at least
 /// 4 px wide; a thinner ridge is a scratch or machining.
 const MIN_BEAD_PX: f64 = 3.0;
+/// The log's note for a sharp turn found before a dark zone.
+const BEFORE_DARK: &str = "corner before a dark zone";
 /// A ridge across one slice: (offset mm, width mm, contrast, top, base).
 type Candidate = (f64, f64, f64, f64, f64);
 
@@ -1696,11 +1698,8 @@ impl BeadTracker {
         // An end at a junction or where the bead closes on itself is final:
         // no probe past it for more of this bead.
         let mut end_is_final = false;
-        match found {
-            Some((c, None)) => turn = Some(c),
-            // The bead ends on another that runs both ways from the vertex.
-            Some((c, Some(other))) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, other),
-            None => {}
+        if let Some(c) = found {
+            (turn, end_s, end_is_final) = self.corner_or_junction(d, img, &view, &arc, c, None);
         }
         // An end whose gap probe ran into the view's edge on bead: look past
         // it before stopping there.
@@ -1739,16 +1738,10 @@ impl BeadTracker {
                         } else if fixed {
                             // Unless it turns away from the dark there, into the plate or a darker zone.
                             match self.branches(img, &view, &arc, s_max, top, base) {
-                                [Some(c), None] | [None, Some(c)] => match self.tee_other(img, &view, &c) {
-                                    Some(o) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, o),
-                                    None => {
-                                        d.rejected.push_fmt(format_args!(
-                                            "corner before a dark zone: the bead turns by {:.0}°",
-                                            c.turn_rad.to_degrees()
-                                        ));
-                                        turn = Some(c);
-                                    }
-                                },
+                                [Some(c), None] | [None, Some(c)] => {
+                                    (turn, end_s, end_is_final) =
+                                        self.corner_or_junction(d, img, &view, &arc, c, Some(BEFORE_DARK));
+                                }
                                 _ => {
                                     if let Some(c) =
                                         self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm)
@@ -1770,16 +1763,8 @@ impl BeadTracker {
                             // A corner may lie before the dark.
                             if let [Some(c), None] | [None, Some(c)] = self.branches(img, &view, &arc, s_max, top, base)
                             {
-                                match self.tee_other(img, &view, &c) {
-                                    Some(o) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, o),
-                                    None => {
-                                        d.rejected.push_fmt(format_args!(
-                                            "corner before a dark zone: the bead turns by {:.0}°",
-                                            c.turn_rad.to_degrees()
-                                        ));
-                                        turn = Some(c);
-                                    }
-                                }
+                                (turn, end_s, end_is_final) =
+                                    self.corner_or_junction(d, img, &view, &arc, c, Some(BEFORE_DARK));
                             }
                             if self
                                 .occluded_tip
@@ -1820,14 +1805,9 @@ impl BeadTracker {
                             end_is_final = true;
                         }
                     }
-                    [Some(c), None] | [None, Some(c)] => match self.tee_other(img, &view, &c) {
-                        Some(o) => (turn, end_s, end_is_final) = self.junction_of(d, &arc, c, o),
-                        None => {
-                            d.rejected
-                                .push_fmt(format_args!("corner: the bead turns by {:.0}°", c.turn_rad.to_degrees()));
-                            turn = Some(c);
-                        }
-                    },
+                    [Some(c), None] | [None, Some(c)] => {
+                        (turn, end_s, end_is_final) = self.corner_or_junction(d, img, &view, &arc, c, Some("corner"));
+                    }
                     [Some(l), Some(rt)] => (turn, end_s, end_is_final) = self.junction(d, &arc, l, rt),
                 },
             }
@@ -2106,7 +2086,7 @@ impl BeadTracker {
         arc: &Arc,
         r: &Reading,
         points: &mut Vec<[f64; 2]>,
-    ) -> Option<(Corner, Option<Corner>)> {
+    ) -> Option<Corner> {
         points.clear();
         points.extend(r.samples.iter().map(|s| s.mm));
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
@@ -2152,13 +2132,7 @@ impl BeadTracker {
                     }
                     // The new leg seen for three quarters of a width at least: a
                     // crater's rounded end (half a width) bends the last samples too.
-                    if c.seen_mm < 0.75 * self.width_mm {
-                        return None;
-                    }
-                    if let Some(other) = self.tee_other(img, view, &c) {
-                        return Some((c, Some(other)));
-                    }
-                    return Some((c, None));
+                    return (c.seen_mm >= 0.75 * self.width_mm).then_some(c);
                 }
                 Some((_, _, (s_c, _))) => {
                     points.retain(|p| arc.locate(*p).0 > s_c + 0.5 * self.width_mm);
@@ -2206,9 +2180,29 @@ impl BeadTracker {
         })
     }
 
-    /// [`BeadTracker::junction`] with its two ways in either order.
-    fn junction_of(&self, d: &mut Decision, arc: &Arc, a: Corner, b: Corner) -> (Option<Corner>, Option<f64>, bool) {
-        if a.turn_rad > b.turn_rad { self.junction(d, arc, a, b) } else { self.junction(d, arc, b, a) }
+    /// A turn by `c` found one way (among the samples, or by the probes for a
+    /// sharp turn): the corner, logged as `note` ("…: the bead turns by N°")
+    /// where given, or, where the bead it ends on runs the other way too, the
+    /// junction's turn or end (see [`BeadTracker::junction`]).
+    fn corner_or_junction(
+        &mut self,
+        d: &mut Decision,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        c: Corner,
+        note: Option<&str>,
+    ) -> (Option<Corner>, Option<f64>, bool) {
+        match self.tee_other(img, view, &c) {
+            Some(o) if c.turn_rad > o.turn_rad => self.junction(d, arc, c, o),
+            Some(o) => self.junction(d, arc, o, c),
+            None => {
+                if let Some(note) = note {
+                    d.rejected.push_fmt(format_args!("{note}: the bead turns by {:.0}°", c.turn_rad.to_degrees()));
+                }
+                (Some(c), None, false)
+            }
+        }
     }
 
     /// At a junction (the bead ends on another that runs both ways, `l` to
