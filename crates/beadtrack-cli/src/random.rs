@@ -382,4 +382,28 @@ mod tests {
         assert_eq!(class_of(1, 126), None);
         assert_eq!(class_of(1, 144), None);
     }
+
+    /// Regression (random plate 2-0011, "left the bead at a corner" by
+    /// 17 mm): on the first frame four chains at the 8 px scale, along a
+    /// scratch and the bead's edge, were measured 150 to 320 px wide (the
+    /// profiles had read the plate about them) and ranked above the bead's
+    /// own chain (32 px scale, 32 px wide), which was never tried. A width
+    /// over four times a chain's scale is not its bead's now.
+    #[test]
+    fn a_width_far_over_the_ridge_scale_is_not_the_bead() {
+        assert_eq!(class_of(2, 11), None);
+    }
+
+    /// Regression (random plates 4-0067, 5-0028 and 7-0035: left the bead,
+    /// went past the end): the plate between the lamp's dark zone and the
+    /// table read as a ridge 31 to 35 mm wide, with twice the bead's
+    /// contrast, and the first frame took it for the bead (its axis 4.5 to
+    /// 9.3 mm from the camera, "near" for being so wide). No ridge wider
+    /// than `max_width_mm` (20 mm) is acquired now.
+    #[test]
+    fn a_plate_strip_wider_than_any_weld_is_not_the_bead() {
+        assert_eq!(class_of(4, 67), None);
+        assert_eq!(class_of(5, 28), None);
+        assert_eq!(class_of(7, 35), None);
+    }
 }

@@ -122,6 +122,9 @@ pub struct BeadConfig {
     pub policy: BeadPolicy,
     /// Ridges wider than this × the learned width, or narrower than its inverse, are rejected.
     pub width_tolerance: f64,
+    /// The widest bead acquired (mm): a wider ridge is a plate strip between
+    /// the table and a lamp's shadow, or the lit zone of a lamp, not a weld.
+    pub max_width_mm: f64,
     /// Ridges weaker than this (grey levels of the median image) are ignored.
     pub min_contrast: f64,
     /// Ridges weaker than this fraction of the learned contrast are rejected.
@@ -185,6 +188,7 @@ impl Default for BeadConfig {
             multi_window_mm: 12.0,
             policy: BeadPolicy::History,
             width_tolerance: 1.8,
+            max_width_mm: 20.0,
             min_contrast: 6.0,
             contrast_fraction: 0.4,
             learn_rate: 0.2,
@@ -238,6 +242,7 @@ impl BeadConfig {
             ("multi_window_mm", self.multi_window_mm),
             ("jump_sigma", self.jump_sigma),
             ("end_confirm_mm", self.end_confirm_mm),
+            ("max_width_mm", self.max_width_mm),
             ("filter.sample_sigma_mm", self.filter.sample_sigma_mm),
         ];
         for (k, v) in positive {
@@ -896,7 +901,8 @@ impl BeadTracker {
         let mut widths = vec![None; chains.len()];
         for &i in first.iter().take(8) {
             let (i0, _) = chains[i].nearest(centre)?;
-            widths[i] = self.measure_width(img, &chains[i], i0);
+            // A ridge wider than any weld is the plate between dark zones.
+            widths[i] = self.measure_width(img, &chains[i], i0).filter(|w| w.width_px * m <= self.cfg.max_width_mm);
         }
         if tracing::enabled!(tracing::Level::TRACE) {
             tracing::trace!("TIME measured {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
@@ -1107,12 +1113,18 @@ impl BeadTracker {
     /// the bead between its half-height edges, the same for any larger
     /// guess. So the guess doubles until the width read stops growing.
     /// `None` if no profile shows a ridge.
+    ///
+    /// A width over four times the chain's scale is not its bead's (the
+    /// ridge levels answer a bead within that, `beadtrack_vision::ridge`):
+    /// the profiles have read a wider ridge that holds the chain, a plate
+    /// strip or a lamp's band about a scratch or the bead's edge.
     fn measure_width(&mut self, img: &Frame<u8>, chain: &RidgeChain, i0: usize) -> Option<Measured> {
-        let limit = 0.8 * img.width().min(img.height()) as f64;
+        let widest = 4.0 * chain.scale_px;
+        let limit = (0.8 * img.width().min(img.height()) as f64).min(widest);
         let mut guess = (0.5 * chain.scale_px).max(2.0);
         let mut last: Option<Measured> = None;
         while guess <= limit {
-            let w = self.width_at_guess(img, chain, i0, guess);
+            let w = self.width_at_guess(img, chain, i0, guess).filter(|w| w.width_px <= widest);
             match (last, w) {
                 (Some(l), Some(w)) if w.width_px <= 1.25 * l.width_px => {
                     return Some(if w.width_px > l.width_px { w } else { l });
