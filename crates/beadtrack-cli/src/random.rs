@@ -394,6 +394,19 @@ mod tests {
         assert_eq!(class_of(2, 11), None);
     }
 
+    /// Regression (random plates 2-0162, 1-0176 and 2-0113: left the bead,
+    /// and no bead on the first frame): the bead, 32 to 39 px wide, was no
+    /// chain among the four tried (a machining pattern's parallel ridges
+    /// 6 px wide, a plate strip and its edge were), and none of them started
+    /// under the camera. A ray from the camera that profiles follow finds
+    /// the bead there now, its start at the camera, 26 to 40 px wide.
+    #[test]
+    fn a_bead_no_chain_holds_is_found_along_a_ray_from_the_camera() {
+        assert_eq!(class_of(2, 162), None);
+        assert_eq!(class_of(1, 176), None);
+        assert_eq!(class_of(2, 113), None);
+    }
+
     /// Regression (random plates 4-0067, 5-0028 and 7-0035: left the bead,
     /// went past the end): the plate between the lamp's dark zone and the
     /// table read as a ridge 31 to 35 mm wide, with twice the bead's

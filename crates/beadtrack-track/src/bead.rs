@@ -890,7 +890,7 @@ impl BeadTracker {
     fn acquire(&mut self, stages: &StageImages, view: &View, prefer: Option<f64>, r: &mut Reading) -> Option<Arc> {
         let img = &stages.median;
         let t0 = std::time::Instant::now();
-        let chains = ridge_chains(img, &RidgeConfig::default(), &mut self.ridge);
+        let mut chains = ridge_chains(img, &RidgeConfig::default(), &mut self.ridge);
         if tracing::enabled!(tracing::Level::TRACE) {
             tracing::trace!("TIME ridge_chains {:.2} ms, {} chains", t0.elapsed().as_secs_f64() * 1e3, chains.len());
         }
@@ -950,13 +950,47 @@ impl BeadTracker {
         }
         let learned = (self.width_mm, self.contrast);
         let mut best: Option<(usize, bool, f64)> = None;
-        for &i in order.iter().take(4) {
+        let mut tries: Vec<usize> = order.iter().copied().take(4).collect();
+        let (mut k, mut ray_tried) = (0, false);
+        let mut read_arcs: Vec<(Arc, f64)> = Vec::with_capacity(5);
+        while k < tries.len() || !ray_tried {
+            if k == tries.len() {
+                // None starts under the camera, where it was put: the bead
+                // runs out from under it, so a ray that profiles follow
+                // from the camera is a candidate too (a wide bead short in
+                // view, its ripples ridges across it, may be no chain at its
+                // own scale).
+                ray_tried = true;
+                if best.is_some_and(|(_, start, _)| start) {
+                    break;
+                }
+                if let Some(c) = self.ray_from_camera(img, view) {
+                    let w = self.measure_width(img, &c, 0).filter(|w| w.width_px * m <= self.cfg.max_width_mm);
+                    tries.push(chains.len());
+                    chains.push(c);
+                    widths.push(w);
+                }
+                continue;
+            }
+            let i = tries[k];
+            k += 1;
             // A bead is at least 4 px wide (half-height widths read about a
             // tenth less); a thinner ridge is a scratch or a machining mark.
             let Some(w) = widths[i].filter(|w| w.width_px >= MIN_BEAD_PX) else { continue };
             let tried = self.try_chain(&chains[i], w.width_px, stages, view, None, r);
             (self.width_mm, self.contrast) = learned;
             let Some((arc, start)) = tried else { continue };
+            // The ray on a bead a chain holds, and no start either: the
+            // chain's points place it better than the ray's grid of headings.
+            let half_mm = 0.5 * w.width_px * m;
+            let same = |(a, h): &(Arc, f64)| {
+                (a.heading_rad - arc.heading_rad).sin().abs() <= 20f64.to_radians().sin()
+                    && a.locate(arc.origin_mm).1.abs() <= h.max(half_mm)
+            };
+            if ray_tried && !start && read_arcs.iter().any(same) {
+                continue;
+            }
+            read_arcs.push((arc, half_mm));
             // The camera was put on the bead: a farther candidate reads
             // worse, and one with the camera off its toe far worse (a plate
             // strip's axis far off is not near for being wide).
@@ -1001,6 +1035,78 @@ impl BeadTracker {
         let (i, _, _) = best?;
         let w = widths[i]?;
         self.try_chain(&chains[i], w.width_px, stages, view, None, r).map(|(arc, _)| arc)
+    }
+
+    /// The bead that runs out from under the camera, as a chain: for widths
+    /// from 4 px to 70 % of the view and 24 headings, profiles across a ray
+    /// from the camera, a half width apart, each showing a ridge of about
+    /// that width (half to twice) where the last one was. The longest such
+    /// run by contrast × √(width × length), if at least three profiles long.
+    fn ray_from_camera(&mut self, img: &Frame<u8>, view: &View) -> Option<RidgeChain> {
+        let centre = view.centre.sub(view.roi);
+        let (w, h) = (img.width() as f64, img.height() as f64);
+        let dim = w.min(h);
+        let mut found = std::mem::take(&mut self.read_buf.features);
+        let mut best: Option<(f64, RidgeChain)> = None;
+        let mut width_px = 4.0f64;
+        while width_px <= 0.7 * dim {
+            let step = (width_px / 12.0).clamp(0.5, 8.0);
+            let n = ((2.5 * width_px) / step + 4.0).ceil() as usize;
+            let spacing = (0.5 * width_px).max(3.0);
+            let reach = (0.45 * dim).min(8.0 * width_px);
+            let n_d = (reach / spacing).floor() as usize;
+            for k in 0..24 {
+                let theta = k as f64 * std::f64::consts::TAU / 24.0;
+                let (u, nrm) = (Point2::new(theta.cos(), theta.sin()), Point2::new(-theta.sin(), theta.cos()));
+                let mut off = 0.0;
+                let mut points = Vec::new();
+                for j in 0..n_d {
+                    let p = centre.add(u.scale((j as f64 + 0.5) * spacing)).add(nrm.scale(off));
+                    if p.x < 2.0 || p.y < 2.0 || p.x > w - 3.0 || p.y > h - 3.0 {
+                        break;
+                    }
+                    sample_line(img, p, nrm, n, step, &mut self.line);
+                    features_into(&self.line, width_px / step, self.cfg.min_contrast, &mut self.profile, &mut found);
+                    let lateral = if j == 0 { 1.5 } else { 0.5 } * width_px;
+                    let hit = found
+                        .iter()
+                        .filter(|f| f.kind == FeatureKind::Ridge)
+                        .map(|f| ((f.position - n as f64) * step, f.width * step, f.contrast))
+                        .filter(|&(o, fw, _)| o.abs() <= lateral && fw >= 0.5 * width_px && fw <= 2.0 * width_px)
+                        .min_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
+                    let Some((o, _, contrast)) = hit else { break };
+                    off += o;
+                    points.push(beadtrack_vision::ridge::RidgePoint {
+                        point: p.add(nrm.scale(o)),
+                        normal: nrm,
+                        strength: 0.0,
+                        contrast: contrast as f32,
+                    });
+                }
+                if points.len() < 3 {
+                    continue;
+                }
+                let mut contrasts: Vec<f64> = points.iter().map(|p| f64::from(p.contrast)).collect();
+                let contrast = median_in(&mut contrasts);
+                let length_px = (points.len() - 1) as f64 * spacing;
+                let score = contrast * (width_px * length_px).sqrt();
+                if best.as_ref().is_none_or(|(b, _)| score > *b) {
+                    let chain = RidgeChain {
+                        points,
+                        level: 0,
+                        scale_px: width_px,
+                        length_px,
+                        strength: 0.0,
+                        contrast,
+                        response: 0.0,
+                    };
+                    best = Some((score, chain));
+                }
+            }
+            width_px *= 2.0;
+        }
+        self.read_buf.features = found;
+        best.map(|(_, c)| c)
     }
 
     /// A chain as the bead: its heading, an arc fitted near the camera, its
