@@ -964,8 +964,8 @@ impl BeadTracker {
                 if best.is_some_and(|(_, start, _)| start) {
                     break;
                 }
-                if let Some(c) = self.ray_from_camera(img, view) {
-                    let w = self.measure_width(img, &c, 0).filter(|w| w.width_px * m <= self.cfg.max_width_mm);
+                if let Some((c, w)) = self.ray_from_camera(img, view) {
+                    let w = Some(w).filter(|w| w.width_px * m <= self.cfg.max_width_mm);
                     tries.push(chains.len());
                     chains.push(c);
                     widths.push(w);
@@ -1042,12 +1042,12 @@ impl BeadTracker {
     /// from the camera, a half width apart, each showing a ridge of about
     /// that width (half to twice) where the last one was. The longest such
     /// run by contrast × √(width × length), if at least three profiles long.
-    fn ray_from_camera(&mut self, img: &Frame<u8>, view: &View) -> Option<RidgeChain> {
+    fn ray_from_camera(&mut self, img: &Frame<u8>, view: &View) -> Option<(RidgeChain, Measured)> {
         let centre = view.centre.sub(view.roi);
         let (w, h) = (img.width() as f64, img.height() as f64);
         let dim = w.min(h);
         let mut found = std::mem::take(&mut self.read_buf.features);
-        let mut best: Option<(f64, RidgeChain)> = None;
+        let mut best: Option<(f64, RidgeChain, Measured)> = None;
         let mut width_px = 4.0f64;
         while width_px <= 0.7 * dim {
             let step = (width_px / 12.0).clamp(0.5, 8.0);
@@ -1060,6 +1060,7 @@ impl BeadTracker {
                 let (u, nrm) = (Point2::new(theta.cos(), theta.sin()), Point2::new(-theta.sin(), theta.cos()));
                 let mut off = 0.0;
                 let mut points = Vec::new();
+                let mut read: Vec<[f64; 3]> = Vec::new();
                 for j in 0..n_d {
                     let p = centre.add(u.scale((j as f64 + 0.5) * spacing)).add(nrm.scale(off));
                     if p.x < 2.0 || p.y < 2.0 || p.x > w - 3.0 || p.y > h - 3.0 {
@@ -1071,10 +1072,14 @@ impl BeadTracker {
                     let hit = found
                         .iter()
                         .filter(|f| f.kind == FeatureKind::Ridge)
-                        .map(|f| ((f.position - n as f64) * step, f.width * step, f.contrast))
-                        .filter(|&(o, fw, _)| o.abs() <= lateral && fw >= 0.5 * width_px && fw <= 2.0 * width_px)
-                        .min_by(|a, b| a.0.abs().total_cmp(&b.0.abs()));
-                    let Some((o, _, contrast)) = hit else { break };
+                        .filter(|f| {
+                            let (o, fw) = ((f.position - n as f64) * step, f.width * step);
+                            o.abs() <= lateral && fw >= 0.5 * width_px && fw <= 2.0 * width_px
+                        })
+                        .min_by(|a, b| (a.position - n as f64).abs().total_cmp(&(b.position - n as f64).abs()));
+                    let Some(f) = hit else { break };
+                    let (o, contrast) = ((f.position - n as f64) * step, f.contrast);
+                    read.push([f.width * step, f.top, f.base]);
                     off += o;
                     points.push(beadtrack_vision::ridge::RidgePoint {
                         point: p.add(nrm.scale(o)),
@@ -1090,7 +1095,9 @@ impl BeadTracker {
                 let contrast = median_in(&mut contrasts);
                 let length_px = (points.len() - 1) as f64 * spacing;
                 let score = contrast * (width_px * length_px).sqrt();
-                if best.as_ref().is_none_or(|(b, _)| score > *b) {
+                if best.as_ref().is_none_or(|(b, _, _)| score > *b) {
+                    let mid = |k: usize| median(read.iter().map(|r| r[k]).collect());
+                    let measured = Measured { width_px: mid(0), top: mid(1), base: mid(2) };
                     let chain = RidgeChain {
                         points,
                         level: 0,
@@ -1100,13 +1107,26 @@ impl BeadTracker {
                         contrast,
                         response: 0.0,
                     };
-                    best = Some((score, chain));
+                    best = Some((score, chain, measured));
                 }
             }
             width_px *= 2.0;
         }
         self.read_buf.features = found;
-        best.map(|(_, c)| c)
+        if tracing::enabled!(tracing::Level::TRACE)
+            && let Some((score, c, w)) = &best
+        {
+            let (a, b) = (c.points[0].point, c.points[c.points.len() - 1].point);
+            tracing::trace!(
+                "RAY scale {:.1} width {:.1} points {} score {score:.0} contrast {:.1} heading {:.0}",
+                c.scale_px,
+                w.width_px,
+                c.points.len(),
+                c.contrast,
+                (b.y - a.y).atan2(b.x - a.x).to_degrees()
+            );
+        }
+        best.map(|(_, c, w)| (c, w))
     }
 
     /// A chain as the bead: its heading, an arc fitted near the camera, its
