@@ -1095,6 +1095,23 @@ impl BeadTracker {
                 let contrast = median_in(&mut contrasts);
                 let length_px = (points.len() - 1) as f64 * spacing;
                 let score = contrast * (width_px * length_px).sqrt();
+                // As dense as a chain's points (about 2 px apart), for the
+                // arc fitted to them.
+                let mut dense = Vec::with_capacity((length_px / 2.0) as usize + 2);
+                for pair in points.windows(2) {
+                    let (a, b) = (pair[0], pair[1]);
+                    let k = ((b.point.x - a.point.x).hypot(b.point.y - a.point.y) / 2.0).ceil().max(1.0) as usize;
+                    for j in 0..k {
+                        let t = j as f64 / k as f64;
+                        let point = Point2::new(
+                            a.point.x + t * (b.point.x - a.point.x),
+                            a.point.y + t * (b.point.y - a.point.y),
+                        );
+                        dense.push(beadtrack_vision::ridge::RidgePoint { point, ..a });
+                    }
+                }
+                dense.push(points[points.len() - 1]);
+                let points = dense;
                 if best.as_ref().is_none_or(|(b, _, _)| score > *b) {
                     let mid = |k: usize| median(read.iter().map(|r| r[k]).collect());
                     let measured = Measured { width_px: mid(0), top: mid(1), base: mid(2) };
