@@ -407,6 +407,15 @@ mod tests {
         assert_eq!(class_of(2, 113), None);
     }
 
+    /// Regression (random plate 2-0077, no bead on the first frame): the ray
+    /// found the bead, 66 px wide, in three profiles 32 px apart, and the
+    /// arc fitted to those three points failed. The ray's chain holds
+    /// points 2 px apart between its profiles now, as a ridge chain does.
+    #[test]
+    fn a_ray_of_three_profiles_is_fitted() {
+        assert_eq!(class_of(2, 77), None);
+    }
+
     /// Regression (random plates 4-0067, 5-0028 and 7-0035: left the bead,
     /// went past the end): the plate between the lamp's dark zone and the
     /// table read as a ridge 31 to 35 mm wide, with twice the bead's
