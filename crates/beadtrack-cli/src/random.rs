@@ -416,6 +416,15 @@ mod tests {
         assert_eq!(class_of(2, 77), None);
     }
 
+    /// Regression (random plate 1-0051, stopped 4.5 mm before the end with
+    /// `small_increment`): 15 mm before the end a turn was found where the
+    /// bead went on straight across the vertex, and the camera turned off
+    /// it. A turn whose vertex the bead goes on across is no corner now.
+    #[test]
+    fn a_turn_whose_vertex_the_bead_goes_on_across_is_no_corner() {
+        assert_eq!(class_of(1, 51), None);
+    }
+
     /// Regression (random plates 4-0067, 5-0028 and 7-0035: left the bead,
     /// went past the end): the plate between the lamp's dark zone and the
     /// table read as a ridge 31 to 35 mm wide, with twice the bead's

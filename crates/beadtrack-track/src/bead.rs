@@ -2348,6 +2348,15 @@ impl BeadTracker {
         c: Corner,
         note: Option<&str>,
     ) -> (Option<Corner>, Option<f64>, bool) {
+        // The bead goes on along its arc across the vertex: no corner and no
+        // junction (a crossing bead, or a stray ridge, must not turn it).
+        if c.turn_rad.abs() >= 30f64.to_radians() {
+            let on = Arc { origin_mm: c.at_mm, heading_rad: c.heading_rad - c.turn_rad, ..*arc };
+            if let (3.., Some(_)) = self.bead_along(img, view, &on, 0.75 * self.width_mm, 0.75 * self.width_mm) {
+                d.rejected.push("a turn whose vertex the bead goes on across: no corner");
+                return (None, None, false);
+            }
+        }
         match self.tee_other(img, view, &c) {
             Some(o) if c.turn_rad > o.turn_rad => self.junction(d, arc, c, o),
             Some(o) => self.junction(d, arc, o, c),
