@@ -899,10 +899,11 @@ impl BeadTracker {
         // The strongest few near the camera, measured across.
         let first = rank_chains(&chains, view, m, prefer.is_some(), None);
         let mut widths = vec![None; chains.len()];
+        // A ridge wider than any weld is the plate between dark zones.
+        let widest_px = self.cfg.max_width_mm / m;
         for &i in first.iter().take(8) {
             let (i0, _) = chains[i].nearest(centre)?;
-            // A ridge wider than any weld is the plate between dark zones.
-            widths[i] = self.measure_width(img, &chains[i], i0).filter(|w| w.width_px * m <= self.cfg.max_width_mm);
+            widths[i] = self.measure_width(img, &chains[i], i0).filter(|w| w.width_px <= widest_px);
         }
         if tracing::enabled!(tracing::Level::TRACE) {
             tracing::trace!("TIME measured {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
@@ -965,7 +966,7 @@ impl BeadTracker {
                     break;
                 }
                 if let Some((c, w)) = self.ray_from_camera(img, view) {
-                    let w = Some(w).filter(|w| w.width_px * m <= self.cfg.max_width_mm);
+                    let w = Some(w).filter(|w| w.width_px <= widest_px);
                     tries.push(chains.len());
                     chains.push(c);
                     widths.push(w);
@@ -1048,6 +1049,8 @@ impl BeadTracker {
         let dim = w.min(h);
         let mut found = std::mem::take(&mut self.read_buf.features);
         let mut best: Option<(f64, RidgeChain, Measured)> = None;
+        // One ray's profiles: the ridge points, and (width, top, base) of each.
+        let (mut points, mut read) = (Vec::new(), Vec::<[f64; 3]>::new());
         let mut width_px = 4.0f64;
         while width_px <= 0.7 * dim {
             let step = (width_px / 12.0).clamp(0.5, 8.0);
@@ -1059,8 +1062,8 @@ impl BeadTracker {
                 let theta = k as f64 * std::f64::consts::TAU / 24.0;
                 let (u, nrm) = (Point2::new(theta.cos(), theta.sin()), Point2::new(-theta.sin(), theta.cos()));
                 let mut off = 0.0;
-                let mut points = Vec::new();
-                let mut read: Vec<[f64; 3]> = Vec::new();
+                points.clear();
+                read.clear();
                 for j in 0..n_d {
                     let p = centre.add(u.scale((j as f64 + 0.5) * spacing)).add(nrm.scale(off));
                     if p.x < 2.0 || p.y < 2.0 || p.x > w - 3.0 || p.y > h - 3.0 {
@@ -1091,32 +1094,30 @@ impl BeadTracker {
                 if points.len() < 3 {
                     continue;
                 }
-                let mut contrasts: Vec<f64> = points.iter().map(|p| f64::from(p.contrast)).collect();
-                let contrast = median_in(&mut contrasts);
+                let contrast = median(points.iter().map(|p| f64::from(p.contrast)).collect());
                 let length_px = (points.len() - 1) as f64 * spacing;
                 let score = contrast * (width_px * length_px).sqrt();
-                // As dense as a chain's points (about 2 px apart), for the
-                // arc fitted to them.
-                let mut dense = Vec::with_capacity((length_px / 2.0) as usize + 2);
-                for pair in points.windows(2) {
-                    let (a, b) = (pair[0], pair[1]);
-                    let k = ((b.point.x - a.point.x).hypot(b.point.y - a.point.y) / 2.0).ceil().max(1.0) as usize;
-                    for j in 0..k {
-                        let t = j as f64 / k as f64;
-                        let point = Point2::new(
-                            a.point.x + t * (b.point.x - a.point.x),
-                            a.point.y + t * (b.point.y - a.point.y),
-                        );
-                        dense.push(beadtrack_vision::ridge::RidgePoint { point, ..a });
-                    }
-                }
-                dense.push(points[points.len() - 1]);
-                let points = dense;
                 if best.as_ref().is_none_or(|(b, _, _)| score > *b) {
+                    // As dense as a chain's points (about 2 px apart), for
+                    // the arc fitted to them.
+                    let mut dense = Vec::with_capacity((length_px / 2.0) as usize + 2);
+                    for pair in points.windows(2) {
+                        let (a, b) = (pair[0], pair[1]);
+                        let k = ((b.point.x - a.point.x).hypot(b.point.y - a.point.y) / 2.0).ceil().max(1.0) as usize;
+                        for j in 0..k {
+                            let t = j as f64 / k as f64;
+                            let point = Point2::new(
+                                a.point.x + t * (b.point.x - a.point.x),
+                                a.point.y + t * (b.point.y - a.point.y),
+                            );
+                            dense.push(beadtrack_vision::ridge::RidgePoint { point, ..a });
+                        }
+                    }
+                    dense.push(points[points.len() - 1]);
                     let mid = |k: usize| median(read.iter().map(|r| r[k]).collect());
                     let measured = Measured { width_px: mid(0), top: mid(1), base: mid(2) };
                     let chain = RidgeChain {
-                        points,
+                        points: dense,
                         level: 0,
                         scale_px: width_px,
                         length_px,
