@@ -437,4 +437,27 @@ mod tests {
         assert_eq!(class_of(5, 28), None);
         assert_eq!(class_of(7, 35), None);
     }
+
+    /// Regression (random plates 2-0022, 2-0165: left the bead; 2-0039:
+    /// mean offset over 0.5 mm): in a large view one arc fitted to a
+    /// spline's samples missed the bead by up to 4 mm at the goal (2-0022:
+    /// samples from -2.3 to +4.1 mm off it), and the camera was sent to the
+    /// arc's point there. It is sent to the bead as the samples about the
+    /// goal see it now, where they lie a quarter width off the arc.
+    #[test]
+    fn a_bead_one_arc_misses_is_aimed_at_where_it_is_seen() {
+        assert_eq!(class_of(2, 22), None);
+        assert_eq!(class_of(2, 165), None);
+        assert_eq!(class_of(2, 39), None);
+    }
+
+    /// Regression (random plate 2-0024, stopped before the end at an 83°
+    /// corner): the new leg runs along the lamp's falloff, one flank 20 to
+    /// 40 levels under the other, and `min(c - l, c - r)` read 8 to 19
+    /// against the 16 a probe needed. A corner probe's contrast is the
+    /// crest over its flanks' mean now, which a ramp leaves unchanged.
+    #[test]
+    fn a_corner_leg_along_a_ramp_is_seen() {
+        assert_eq!(class_of(2, 24), None);
+    }
 }

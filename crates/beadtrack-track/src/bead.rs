@@ -601,11 +601,11 @@ struct BeadLevels {
 
 impl BeadLevels {
     /// A ridge on the same plate with the bead's levels: its crest near the
-    /// bead's, its flanks on the same plate.
+    /// bead's, its flanks on the same plate. Its contrast is its crest over
+    /// its flanks' mean (`height`): a leg along a shadow's border or a
+    /// lamp's falloff keeps it, where `min(c - l, c - r)` loses the ramp.
     fn on_plate(&self, f: &ProfileFeature) -> bool {
-        f.contrast >= self.min_contrast
-            && (f.top - self.top).abs() <= self.tol
-            && (f.base - self.base).abs() <= self.tol
+        f.height >= self.min_contrast && (f.top - self.top).abs() <= self.tol && (f.base - self.base).abs() <= self.tol
     }
 }
 
@@ -2053,6 +2053,28 @@ impl BeadTracker {
             (Some(c), false) if goal >= arc.locate(c.at_mm).0 - 1e-9 => {
                 self.corner_next = Some(c);
                 c.at_mm
+            }
+            // The bead as seen about the goal: one arc fitted to a large
+            // view's samples misses an S-curve's bends by millimetres, and
+            // its point there lies off the bead.
+            (_, false) => {
+                let p = arc.point_at(goal);
+                let reach = self.width_mm.max(3.0 * self.cfg.slice_px * m);
+                values.clear();
+                values.extend(samples.iter().filter_map(|sm| {
+                    let (a, lat) = arc.locate(sm.mm);
+                    ((a - goal).abs() <= reach).then_some(lat)
+                }));
+                let lat = if values.len() >= 3 { median_in(values) } else { 0.0 };
+                // Only where the arc misses the bead by a quarter width:
+                // elsewhere the fit, over many more samples, is the better
+                // estimate.
+                if lat.abs() > 0.25 * self.width_mm {
+                    let n = arc.normal_at(goal);
+                    [p[0] + lat * n[0], p[1] + lat * n[1]]
+                } else {
+                    p
+                }
             }
             _ => arc.point_at(goal),
         };

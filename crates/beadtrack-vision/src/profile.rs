@@ -31,6 +31,10 @@ pub struct ProfileFeature {
     pub width: f64,
     /// A ridge's response `min(c - l, c - r)`, or a step's height `|l - r|` (grey levels).
     pub contrast: f64,
+    /// A ridge's crest over the mean of its flanks, `c - (l + r) / 2`,
+    /// which a background ramp across it leaves unchanged (where
+    /// `contrast` loses the ramp's rise over a flank); a step's height.
+    pub height: f64,
     /// Level at the top of a ridge, or on the bright side of a step.
     pub top: f64,
     /// Mean level of the flanks of a ridge, or of the dark side of a step.
@@ -242,6 +246,7 @@ pub fn features_into(
                 position: 0.5 * (a + b),
                 width: b - a,
                 contrast: r,
+                height: r + 0.5 * (base_l - base_r).abs(),
                 top: f64::from(top),
                 base: 0.5 * (base_l + base_r),
             });
@@ -260,6 +265,7 @@ pub fn features_into(
                 position: at as f64 + 0.5,
                 width: 0.0,
                 contrast: best_step,
+                height: best_step,
                 top: sl.max(sr),
                 base: sl.min(sr),
             });
