@@ -224,11 +224,10 @@ pub fn features_into(
         // Known fault: where the window's middle stands under half height (a
         // crest narrower than the window, off its middle) they fall on the
         // wrong sides, and the width is zero, below zero or huge. Dropping
-        // such ridges, or seeking the crossings from the crest, each lost 4
-        // to 6 random plates per 400 and per 1000 (README, "Random plates"),
-        // giving them width zero lost 9 of 400, and dropping them while
-        // hiding their profile's step lost 4: what leans on them is not
-        // found yet. Not fixed yet.
+        // such ridges changed about one random plate in twenty either way:
+        // -6 over 4800 plates in all (README, "Random plates"), and five
+        // plates with regression tests broke; seeking the crossings from
+        // the crest did no better. Not fixed yet.
         let cross = |base: f64, dir: i64| -> Option<f64> {
             let level = 0.5 * (f64::from(top) + base);
             let mut k = i as i64;
