@@ -667,6 +667,19 @@ pub struct BeadTracker {
     gap_at_border: bool,
 }
 
+/// How many of `samples` lie within `reach_mm` of arc length `s` along
+/// `arc`, and their median lateral offset from it (mm; NaN if none), with
+/// `values` as scratch.
+fn lateral_near(arc: &Arc, samples: &[Sample], s: f64, reach_mm: f64, values: &mut Vec<f64>) -> (usize, f64) {
+    values.clear();
+    values.extend(samples.iter().filter_map(|sm| {
+        let (a, lat) = arc.locate(sm.mm);
+        ((a - s).abs() <= reach_mm).then_some(lat)
+    }));
+    let lat = if values.is_empty() { f64::NAN } else { median_in(values) };
+    (values.len(), lat)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -1729,13 +1742,8 @@ impl BeadTracker {
                 // bead (whose samples lie off it about the camera too).
                 let on_prediction = |values: &mut Vec<f64>| {
                     let (s_cam, _) = f.arc.locate(here);
-                    let reach = (2.0 * self.width_mm).max(3.0);
-                    values.clear();
-                    values.extend(samples.iter().filter_map(|sm| {
-                        let (a, lat) = f.arc.locate(sm.mm);
-                        ((a - s_cam).abs() <= reach).then_some(lat)
-                    }));
-                    values.len() >= self.cfg.min_samples && median_in(values).abs() <= limit
+                    let (n, lat) = lateral_near(&f.arc, samples, s_cam, (2.0 * self.width_mm).max(3.0), values);
+                    n >= self.cfg.min_samples && lat.abs() <= limit
                 };
                 if inn.lateral_mm.abs() > limit
                     && self.rejected_in_row < self.cfg.max_rejected_frames
@@ -2060,16 +2068,11 @@ impl BeadTracker {
             (_, false) => {
                 let p = arc.point_at(goal);
                 let reach = self.width_mm.max(3.0 * self.cfg.slice_px * m);
-                values.clear();
-                values.extend(samples.iter().filter_map(|sm| {
-                    let (a, lat) = arc.locate(sm.mm);
-                    ((a - goal).abs() <= reach).then_some(lat)
-                }));
-                let lat = if values.len() >= 3 { median_in(values) } else { 0.0 };
+                let (n, lat) = lateral_near(&arc, samples, goal, reach, values);
                 // Only where the arc misses the bead by a quarter width:
                 // elsewhere the fit, over many more samples, is the better
                 // estimate.
-                if lat.abs() > 0.25 * self.width_mm {
+                if n >= 3 && lat.abs() > 0.25 * self.width_mm {
                     let n = arc.normal_at(goal);
                     [p[0] + lat * n[0], p[1] + lat * n[1]]
                 } else {
