@@ -19,12 +19,24 @@ fn bin() -> Command {
     c
 }
 
-/// The shipped job config, with a faster correction speed so that the test is quick.
+/// The shipped job config, with a faster correction speed and gain so that
+/// the test is quick: the robot settles to 0.02 mm in about 60 ms a frame
+/// instead of 240 (a 7 mm step at 25 /s), and these tests took 51 s. Not
+/// for path correction, which runs at the program's speed whatever the
+/// gain, and whose lateral loop a frame's delay makes ring at 100 /s.
 fn config(dir: &Path) -> PathBuf {
+    config_named(dir, "track", "\n[robot.control]\nkp_per_s = 100.0\n")
+}
+
+/// The shipped job config at 200 mm/s, with `extra`, as `dir/NAME.toml`.
+fn config_named(dir: &Path, name: &str, extra: &str) -> PathBuf {
     let text = std::fs::read_to_string(repo().join("configs/track.toml")).unwrap();
-    let p = dir.join("track.toml");
-    std::fs::write(&p, format!("{text}\n[robot]\nsettle_timeout_s = 1.0\n\n[robot.safety]\nmax_speed_mm_s = 200.0\n"))
-        .unwrap();
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &p,
+        format!("{text}\n[robot]\nsettle_timeout_s = 1.0\n\n[robot.safety]\nmax_speed_mm_s = 200.0\n{extra}"),
+    )
+    .unwrap();
     p
 }
 
@@ -157,12 +169,14 @@ fn a_camera_off_the_tool_point_is_placed_by_the_calibration() {
 #[test]
 fn path_correction_tracks_a_straight_bead_on_its_own_program() {
     let tmp = tempfile::tempdir().unwrap();
-    let (s, emu) = through(
+    let cfg = config_named(tmp.path(), "track", "");
+    let (s, emu) = through_configs(
         "egm://127.0.0.1:0",
         "egm",
         &["--egm-mode", "path"],
         &["--mode", "path", "--path-speed-mm-s", "25", "--path-length-mm", "300"],
         tmp.path(),
+        (&cfg, &cfg),
     );
     assert_eq!(s["stop_reason"], "bead_end", "{s}");
     // The program moves on between frames: the last frame, past the bead's

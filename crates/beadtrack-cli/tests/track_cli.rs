@@ -506,30 +506,36 @@ fn a_full_disk_ends_the_run_with_a_clear_error() {
 }
 
 /// `eval --faults` (issue #10), quick form: one seed of seq1a under each
-/// fault. Each run completes or stops safely, every move asked beyond the cap
-/// is shortened and logged, every dropped frame is in the log, and the link
-/// corrections stay within their per-cycle cap.
+/// loop fault, and the link faults on tight-arc (a 63 mm bead: the link runs
+/// in real time, and seq1a's 270 mm took 40 s of the test suite). Each run
+/// completes or stops safely, every move asked beyond the cap is shortened
+/// and logged, every dropped frame is in the log, and the link corrections
+/// stay within their per-cycle cap.
 #[test]
 fn under_every_fault_the_run_completes_or_stops_safely_within_its_caps() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("faults");
-    let s = ok_json(&beadtrack(&[
-        "eval",
-        "--faults",
-        "--scenarios",
-        "seq1a",
-        "--seeds",
-        "1",
-        "--trackers",
-        "beadtrack,thesis",
-        "--json",
-        "--out",
-        out.to_str().unwrap(),
-    ]));
-    let rows = s["rows"].as_array().unwrap();
+    let eval = |scenario: &str, trackers: &str, extra: &[&str], out: &std::path::Path| {
+        let mut args =
+            vec!["eval", "--faults", "--scenarios", scenario, "--seeds", "1", "--trackers", trackers, "--json"];
+        args.extend_from_slice(extra);
+        args.extend(["--out", out.to_str().unwrap()]);
+        ok_json(&beadtrack(&args))
+    };
+    let loops = eval("seq1a", "beadtrack,thesis", &["--no-link"], &out);
+    let links = eval("tight-arc", "beadtrack", &[], &tmp.path().join("links"));
+    let is_link = |r: &&Value| r["case"].as_str().unwrap().starts_with("link");
+    let rows: Vec<Value> = loops["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .chain(links["rows"].as_array().unwrap().iter().filter(is_link))
+        .cloned()
+        .collect();
     // 9 loop cases for both trackers, 5 link cases for beadtrack.
-    assert_eq!(rows.len(), 23, "{s}");
-    for r in rows {
+    assert_eq!(rows.len(), 23, "{loops} {links}");
+    assert!(loops["rows"].as_array().unwrap().iter().all(|r| !is_link(&r)), "--no-link ran a link case: {loops}");
+    for r in &rows {
         let case = r["case"].as_str().unwrap();
         let stops = r["stops"].as_object().unwrap();
         // The thesis tracker's large moves meet the cap: a move over it is

@@ -10,8 +10,33 @@
 //! transpose), the window and the peak search are ours: no crate of the
 //! ecosystem does bounded, masked phase correlation.
 
-use rustfft::FftPlanner;
+use std::sync::Arc;
+
 use rustfft::num_complex::Complex32;
+use rustfft::{Fft, FftDirection, FftPlannerScalar, FftPlannerSse};
+
+/// rustfft's SSE planner, or its scalar one on a CPU without SSE4.1. Not
+/// `FftPlanner`, whose AVX algorithms, instantiated here, took this crate's
+/// two builds in the test run from 45 to 78 s of CPU (the whole test build
+/// from 375 to 396 s on 2 cores), for a map of seq1a's 36 frames made in
+/// 0.61 s instead of 0.85.
+enum Planner {
+    Sse(FftPlannerSse<f32>),
+    Scalar(FftPlannerScalar<f32>),
+}
+
+impl Planner {
+    fn new() -> Self {
+        FftPlannerSse::new().map_or_else(|()| Planner::Scalar(FftPlannerScalar::new()), Planner::Sse)
+    }
+
+    fn plan(&mut self, len: usize, direction: FftDirection) -> Arc<dyn Fft<f32>> {
+        match self {
+            Planner::Sse(p) => p.plan_fft(len, direction),
+            Planner::Scalar(p) => p.plan_fft(len, direction),
+        }
+    }
+}
 
 /// A shift found.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -24,7 +49,7 @@ pub(crate) struct Shift {
 
 /// Reusable FFT plans and buffers.
 pub(crate) struct Correlator {
-    planner: FftPlanner<f32>,
+    planner: Planner,
     a: Vec<Complex32>,
     b: Vec<Complex32>,
     t: Vec<Complex32>,
@@ -32,7 +57,7 @@ pub(crate) struct Correlator {
 
 impl Default for Correlator {
     fn default() -> Self {
-        Correlator { planner: FftPlanner::new(), a: Vec::new(), b: Vec::new(), t: Vec::new() }
+        Correlator { planner: Planner::new(), a: Vec::new(), b: Vec::new(), t: Vec::new() }
     }
 }
 
@@ -134,9 +159,9 @@ impl Correlator {
     /// In-place 2-D FFT of a `w`×`h` row-major buffer (unnormalised).
     fn fft2(&mut self, x: &mut [Complex32], w: usize, h: usize, inverse: bool) {
         let (row, col) = if inverse {
-            (self.planner.plan_fft_inverse(w), self.planner.plan_fft_inverse(h))
+            (self.planner.plan(w, FftDirection::Inverse), self.planner.plan(h, FftDirection::Inverse))
         } else {
-            (self.planner.plan_fft_forward(w), self.planner.plan_fft_forward(h))
+            (self.planner.plan(w, FftDirection::Forward), self.planner.plan(h, FftDirection::Forward))
         };
         row.process(x);
         self.t.clear();
