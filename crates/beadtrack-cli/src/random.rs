@@ -337,6 +337,21 @@ mod tests {
         assert_eq!(class_of(2, 132), None);
     }
 
+    /// Regression (random plate 1-0069, `bead_end` 41 mm short): the start
+    /// crater's tip lay 4.3 mm from the camera, within the 5.0 mm the
+    /// first-image rule allows, but the run's last sample, past the tip on
+    /// the crater's rounded end, lay at 5.7. So the bead's own chain did not
+    /// start there; a coarse, faint chain over the crater alone did, won the
+    /// first frame, and the camera went to the crater and stopped. The tip
+    /// places the crater now. (The plate still fails: the camera looks 6.9 mm
+    /// past the true end for a gap's far side, then stops 0.5 mm from it: the
+    /// stop is what this asserts, and it was 40.8 mm off before.)
+    #[test]
+    fn a_start_crater_is_placed_by_its_tip() {
+        let s = score_of(1, 69);
+        assert!(s.end_error_mm < random::PASS_END_MM, "{s:?}");
+    }
+
     /// Regression (random plate 2-0025, "left the bead at a corner" by
     /// 7.6 mm): 5 mm before a 33° corner, one arc through both legs' samples
     /// lay 1.16 mm off the prediction at the camera, over the 1 mm jump

@@ -332,8 +332,10 @@ pub struct TrackState {
 struct RunEnds {
     s_lo: f64,
     s_hi: f64,
-    ahead_tip: bool,
-    behind_tip: bool,
+    /// Where the bead gives way to plate past `s_hi`, when it does (a crater).
+    ahead_tip: Option<f64>,
+    /// The same past `s_lo`.
+    behind_tip: Option<f64>,
     lo_nearer_border: bool,
 }
 
@@ -355,7 +357,7 @@ impl RunEnds {
         if self.s_lo.abs() <= near && self.s_hi >= far {
             return false;
         }
-        match (self.ahead_tip, self.behind_tip) {
+        match (self.ahead_tip.is_some(), self.behind_tip.is_some()) {
             (false, true) => false,
             (true, false) => true,
             (false, false) => self.lo_nearer_border,
@@ -367,10 +369,19 @@ impl RunEnds {
     /// a crater abreast of the camera (within 2 mm and a bead width along
     /// the run; the acquisition checks across it) and goes on at least
     /// `min_run_mm` and three widths.
+    ///
+    /// The crater's place is its tip's, where the bead gives way to plate,
+    /// when that is within a width of the run's last sample: a crater's
+    /// rounded end still reads as ridge past its tip (1-0069: the tip 4.3 mm
+    /// from the camera, the last sample 5.7, past the 5.0 allowed, and a
+    /// coarse, faint chain over the crater alone took the start instead). A
+    /// tip found farther from the run, past a space, is not its crater
+    /// (10-0148: a run from 10.8 mm on, a tip at 4.6).
     fn starts_at_camera(&self, width_mm: f64, min_run_mm: f64) -> bool {
-        let (start_tip, start_s) =
+        let (start_tip, run_end) =
             if self.ahead_is_behind(width_mm) { (self.ahead_tip, self.s_hi) } else { (self.behind_tip, self.s_lo) };
-        start_tip && start_s.abs() <= 2.0 + width_mm && self.s_hi - self.s_lo >= min_run_mm.max(3.0 * width_mm)
+        let crater = start_tip.map(|tip| if (tip - run_end).abs() <= 2.0 + width_mm { tip } else { run_end });
+        crater.is_some_and(|s| s.abs() <= 2.0 + width_mm) && self.s_hi - self.s_lo >= min_run_mm.max(3.0 * width_mm)
     }
 }
 
@@ -1343,8 +1354,9 @@ impl BeadTracker {
         let top = median(r.samples.iter().map(|s| s.top).collect());
         let base = median(r.samples.iter().map(|s| s.base).collect());
         let room = self.cfg.end_confirm_mm;
-        let ahead_tip = matches!(self.end_past(img, view, arc, s_hi, 1.0, top, base, room), Past::Tip(_));
-        let behind_tip = matches!(self.end_past(img, view, arc, s_lo, -1.0, top, base, room), Past::Tip(_));
+        let tip = |past| if let Past::Tip(s) = past { Some(s) } else { None };
+        let ahead_tip = tip(self.end_past(img, view, arc, s_hi, 1.0, top, base, room));
+        let behind_tip = tip(self.end_past(img, view, arc, s_lo, -1.0, top, base, room));
         let border = |s: f64| view.border(view.to_px(arc.point_at(s)));
         RunEnds { s_lo, s_hi, ahead_tip, behind_tip, lo_nearer_border: border(s_lo) < border(s_hi) }
     }
