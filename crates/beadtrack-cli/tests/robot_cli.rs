@@ -20,10 +20,11 @@ fn bin() -> Command {
 }
 
 /// The shipped job config, with a faster correction speed and gain so that
-/// the test is quick: the robot settles to 0.02 mm in about 60 ms a frame
-/// instead of 240 (a 7 mm step at 25 /s), and these tests took 51 s. Not
-/// for path correction, which runs at the program's speed whatever the
-/// gain, and whose lateral loop a frame's delay makes ring at 100 /s.
+/// the test is quick: a 7 mm step settles to 0.02 mm in about 60 ms at
+/// 100 /s instead of 240 ms at the default 25 /s (these tests took 51 s at
+/// 25 /s, 27 s at 100). Not for path correction, which runs at the
+/// program's speed whatever the gain, and whose lateral loop a frame's
+/// delay makes ring at 100 /s.
 fn config(dir: &Path) -> PathBuf {
     config_named(dir, "track", "\n[robot.control]\nkp_per_s = 100.0\n")
 }

@@ -507,7 +507,9 @@ fn a_full_disk_ends_the_run_with_a_clear_error() {
 
 /// `eval --faults` (issue #10), quick form: one seed of seq1a under each
 /// loop fault, and the link faults on tight-arc (a 63 mm bead: the link runs
-/// in real time, and seq1a's 270 mm took 40 s of the test suite). Each run
+/// in real time, and seq1a's 270 mm took 40 s of the test suite; tight-arc's
+/// 11 frames take about 2.7 s, the robot's settling, not the CPU, so the
+/// link still falls silent 2 s in, mid-run). Each run
 /// completes or stops safely, every move asked beyond the cap is shortened
 /// and logged, every dropped frame is in the log, and the link corrections
 /// stay within their per-cycle cap.
@@ -571,6 +573,7 @@ fn under_every_fault_the_run_completes_or_stops_safely_within_its_caps() {
     assert!(link("link: garbage 10 %")["malformed"].as_u64().unwrap() > 0);
     assert!(link("link: stops after 2 s")["lost"].as_u64().unwrap() > 0);
     assert!(out.join("faults.json").is_file());
+    assert!(tmp.path().join("links/faults.json").is_file());
 }
 
 /// `track --faults` logs every injected fault: in the frame lines, and all of

@@ -15,11 +15,12 @@ use std::sync::Arc;
 use rustfft::num_complex::Complex32;
 use rustfft::{Fft, FftDirection, FftPlannerScalar, FftPlannerSse};
 
-/// rustfft's SSE planner, or its scalar one on a CPU without SSE4.1. Not
+/// rustfft's SSE planner, or its scalar one on a CPU without SSE4.1 and on
+/// every other architecture (`FftPlanner` used NEON on aarch64). Not
 /// `FftPlanner`, whose AVX algorithms, instantiated here, took this crate's
 /// two builds in the test run from 45 to 78 s of CPU (the whole test build
-/// from 375 to 396 s on 2 cores), for a map of seq1a's 36 frames made in
-/// 0.61 s instead of 0.85.
+/// from 375 to 396 s on 2 cores); with them, a map of seq1a's 36 frames
+/// took 0.61 s, and with SSE it takes 0.85 s (best of 5).
 enum Planner {
     Sse(FftPlannerSse<f32>),
     Scalar(FftPlannerScalar<f32>),

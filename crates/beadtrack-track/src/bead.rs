@@ -371,11 +371,12 @@ impl RunEnds {
     /// `min_run_mm` and three widths.
     ///
     /// The crater's place is its tip's, where the bead gives way to plate,
-    /// when that is within a width of the run's last sample: a crater's
-    /// rounded end still reads as ridge past its tip (1-0069: the tip 4.3 mm
-    /// from the camera, the last sample 5.7, past the 5.0 allowed, and a
-    /// coarse, faint chain over the crater alone took the start instead). A
-    /// tip found farther from the run, past a space, is not its crater
+    /// when that is within 2 mm and a width of the run's last sample: a
+    /// crater's rounded end still reads as ridge past its tip (1-0069: the
+    /// tip 4.3 mm from the camera, the last sample 5.7, past the 5.0 allowed,
+    /// and a coarse, faint chain over the crater alone took the start
+    /// instead). A tip farther from the run, past a space, is not its
+    /// crater, and the run's last sample stands in for it, as before
     /// (10-0148: a run from 10.8 mm on, a tip at 4.6).
     fn starts_at_camera(&self, width_mm: f64, min_run_mm: f64) -> bool {
         let (start_tip, run_end) =
