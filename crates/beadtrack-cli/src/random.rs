@@ -352,6 +352,18 @@ mod tests {
         assert!(s.end_error_mm < random::PASS_END_MM, "{s:?}");
     }
 
+    /// Regression (random plate 1-0179, "left the bead" by 3.0 mm, then a
+    /// 30 mm jump across a circle): the whole circle lay in the first view,
+    /// so its samples' last, where a sharp corner is sought past them, was
+    /// where the arc's length wraps round, 57 mm behind the camera. The
+    /// corner found there counted as reached (its arc length under a step),
+    /// and the camera turned onto a "leg" along the far side of the circle.
+    /// A turn more than a step behind the camera is no longer taken.
+    #[test]
+    fn a_whole_circle_in_view_takes_no_turn_behind_the_camera() {
+        assert_eq!(class_of(1, 179), None);
+    }
+
     /// Regression (random plate 2-0025, "left the bead at a corner" by
     /// 7.6 mm): 5 mm before a 33° corner, one arc through both legs' samples
     /// lay 1.16 mm off the prediction at the camera, over the 1 mm jump

@@ -1994,6 +1994,10 @@ impl BeadTracker {
         // to it, even back; at a corner, go to it, then turn. (A robot that
         // lags L frames thus advances lookahead / (L + 1) per frame, and its
         // aim stays on what was seen.)
+        // A turn more than a step behind the camera is none to take: where
+        // a whole circle is in view, the samples' last (where a corner is
+        // sought past them) is where the arc's length wraps round, behind.
+        let turn = turn.filter(|c| arc.locate(c.at_mm).0 >= -lookahead);
         let mut turned: Option<BeadFilter> = None;
         // On a curve, at most a third of its radius a step: the heading
         // changes by under 20° between frames, and the arc predicts the next.
