@@ -812,11 +812,11 @@ pub fn score(sim: &Simulator, tags: &PlateTags, poses: &[[f64; 2]], stop_reason:
         .zip(&near)
         .skip(1)
         .any(|(q, n)| n.distance_mm > PASS_MAX_MM && paths.iter().skip(1).any(|p| p.nearest(*q).distance_mm < 1.0));
-    // Progress along the bead; a closed bead's arclength is unwrapped.
-    let mut s = near.first().map_or(0.0, |n| n.s_mm);
-    if tags.closed && s > 0.5 * len {
-        s -= len;
-    }
+    // Progress along a closed bead from the first pose, its arclength
+    // unwrapped: a lap ends where the camera began. A full circle shows no
+    // origin (its ends meet), and the start pose is jittered along it, so
+    // the path's origin is no place a tracker could stop at.
+    let mut s = 0.0;
     for w in near.windows(2) {
         let mut ds = w[1].s_mm - w[0].s_mm;
         if tags.closed {
@@ -935,5 +935,32 @@ mod tests {
         let at_once = vec![lap[0], lap[1]];
         let s = score(&sim, &p.tags, &at_once, "bead_end");
         assert!(s.class.as_deref().is_some_and(|c| c.contains("before one lap")), "{s:?}");
+    }
+
+    /// Regression (random plate 1-0083, "stopped past the end (a second
+    /// lap)" 2.13 mm): the camera started 1 mm before the circle's origin
+    /// (the start pose's jitter) and stopped 1.1 mm short of where it began,
+    /// but the lap was measured to the origin. A lap of a closed bead ends
+    /// where the camera began.
+    #[test]
+    fn a_lap_of_a_closed_bead_ends_where_the_camera_began() {
+        let p = plates(5, 200).find(|p| p.tags.closed).unwrap();
+        let sim = Simulator::new(p.scenario.clone());
+        let path = &sim.paths()[0];
+        let len = path.length_mm();
+        // Started 3 mm along the bead, either way round.
+        for dir in [1.0, -1.0] {
+            let lap: Vec<[f64; 2]> =
+                (0..=40).map(|k| path.point_at((3.0 + dir * len * k as f64 / 40.0).rem_euclid(len))).collect();
+            let s = score(&sim, &p.tags, &lap, "bead_end");
+            assert_eq!(s.class, None, "{s:?}");
+            assert!(s.end_error_mm < 1e-6, "{s:?}");
+            // Stopped at the origin instead: 3 mm short of one lap, or 3 mm past it.
+            let mut to_origin = lap.clone();
+            *to_origin.last_mut().unwrap() = path.point_at(0.0);
+            let s = score(&sim, &p.tags, &to_origin, "bead_end");
+            let want = if dir > 0.0 { "before one lap" } else { "past the end" };
+            assert!(s.class.as_deref().is_some_and(|c| c.contains(want)), "{dir}: {s:?}");
+        }
     }
 }
