@@ -364,6 +364,17 @@ mod tests {
         assert_eq!(class_of(1, 179), None);
     }
 
+    /// Regression (random plate 2-0119, `small_increment` at the first
+    /// frame's second image): a 4.5 mm bead ran from its start crater under
+    /// the camera into the lamp's dark zone; its chain lay along its crown
+    /// and measured 1.9 mm. The ray from the camera read it at 4.3 mm but was
+    /// dropped as the same bead as that chain, and the 1.9 mm reading lost
+    /// the bead at once. A ray is that chain's bead only at its width too.
+    #[test]
+    fn a_chain_along_a_beads_crown_does_not_hide_the_ray_at_its_width() {
+        assert_eq!(class_of(2, 119), None);
+    }
+
     /// Regression (random plate 2-0025, "left the bead at a corner" by
     /// 7.6 mm): 5 mm before a 33° corner, one arc through both legs' samples
     /// lay 1.16 mm off the prediction at the camera, over the 1 mm jump

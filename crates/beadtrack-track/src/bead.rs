@@ -1006,12 +1006,18 @@ impl BeadTracker {
             let tried = self.try_chain(&chains[i], w.width_px, stages, view, None, r);
             (self.width_mm, self.contrast) = learned;
             let Some((arc, start)) = tried else { continue };
-            // The ray on a bead a chain holds, and no start either: the
-            // chain's points place it better than the ray's grid of headings.
+            // The ray on a bead a chain holds, read at its width, and no
+            // start either: the chain's points place it better than the
+            // ray's grid of headings. (A chain along a bead's crown or a
+            // ripple reads a narrower ridge than the bead: random 2-0119, a
+            // 4.5 mm bead read 1.9 mm by its chain.)
             let half_mm = 0.5 * w.width_px * m;
+            let tol = self.cfg.width_tolerance;
             let same = |(a, h): &(Arc, f64)| {
                 (a.heading_rad - arc.heading_rad).sin().abs() <= 20f64.to_radians().sin()
                     && a.locate(arc.origin_mm).1.abs() <= h.max(half_mm)
+                    && half_mm <= tol * h
+                    && *h <= tol * half_mm
             };
             if ray_tried && !start && read_arcs.iter().any(same) {
                 continue;
