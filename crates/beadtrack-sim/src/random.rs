@@ -778,7 +778,9 @@ pub struct PlateScore {
     pub mean_offset_mm: f64,
     /// The largest (mm), first image excluded.
     pub max_offset_mm: f64,
-    /// Where the last image was from the tracked bead's true end, along and across it (mm).
+    /// Where the last image was from the tracked bead's true end, along and
+    /// across it (mm); for a closed bead, from where the camera began, one
+    /// lap on.
     pub end_error_mm: f64,
     /// Whether the camera followed another bead.
     pub jumped: bool,
@@ -939,9 +941,9 @@ mod tests {
 
     /// Regression (random plate 1-0083, "stopped past the end (a second
     /// lap)" 2.13 mm): the camera started 1 mm before the circle's origin
-    /// (the start pose's jitter) and stopped 1.1 mm short of where it began,
-    /// but the lap was measured to the origin. A lap of a closed bead ends
-    /// where the camera began.
+    /// (the start pose's jitter), went round the other way and stopped
+    /// 1.1 mm past where it began, but the lap was measured to the origin.
+    /// A lap of a closed bead ends where the camera began.
     #[test]
     fn a_lap_of_a_closed_bead_ends_where_the_camera_began() {
         let p = plates(5, 200).find(|p| p.tags.closed).unwrap();

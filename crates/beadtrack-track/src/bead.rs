@@ -1920,7 +1920,7 @@ impl BeadTracker {
                             self.contrast = self.contrast.min(c);
                         } else if fixed {
                             // Unless it turns away from the dark there, into the plate or a darker zone.
-                            match self.branches(img, &view, &arc, s_max, top, base) {
+                            match self.branches_ahead(img, &view, &arc, s_max, top, base, lookahead) {
                                 [Some(c), None] | [None, Some(c)] => {
                                     (turn, end_s, end_is_final) =
                                         self.corner_or_junction(d, img, &view, &arc, c, Some(BEFORE_DARK));
@@ -1944,7 +1944,8 @@ impl BeadTracker {
                             }
                         } else {
                             // A corner may lie before the dark.
-                            if let [Some(c), None] | [None, Some(c)] = self.branches(img, &view, &arc, s_max, top, base)
+                            if let [Some(c), None] | [None, Some(c)] =
+                                self.branches_ahead(img, &view, &arc, s_max, top, base, lookahead)
                             {
                                 (turn, end_s, end_is_final) =
                                     self.corner_or_junction(d, img, &view, &arc, c, Some(BEFORE_DARK));
@@ -1958,7 +1959,7 @@ impl BeadTracker {
                         }
                     }
                 }
-                past => match self.branches(img, &view, &arc, s_max, top, base) {
+                past => match self.branches_ahead(img, &view, &arc, s_max, top, base, lookahead) {
                     [None, None] => {
                         if let Past::Tip(t) | Past::Bright(t) = past {
                             // The bead gives way to plate, or to something
@@ -2000,10 +2001,6 @@ impl BeadTracker {
         // to it, even back; at a corner, go to it, then turn. (A robot that
         // lags L frames thus advances lookahead / (L + 1) per frame, and its
         // aim stays on what was seen.)
-        // A turn more than a step behind the camera is none to take: where
-        // a whole circle is in view, the samples' last (where a corner is
-        // sought past them) is where the arc's length wraps round, behind.
-        let turn = turn.filter(|c| arc.locate(c.at_mm).0 >= -lookahead);
         let mut turned: Option<BeadFilter> = None;
         // On a curve, at most a third of its radius a step: the heading
         // changes by under 20° between frames, and the arc predicts the next.
@@ -2609,6 +2606,26 @@ impl BeadTracker {
         } else {
             Past::Bright(tip)
         }
+    }
+
+    /// [`BeadTracker::branches`] past the last sample at `s_last`, less any
+    /// more than `step_mm` behind the camera: where a whole circle is in
+    /// view, the samples' last is where the arc's length wraps round, half
+    /// a lap behind, and a corner found past it counted as reached (random
+    /// 1-0179: the camera turned onto the circle's far side). Without it,
+    /// what lies past the last sample is judged as where no branch is.
+    #[allow(clippy::too_many_arguments)]
+    fn branches_ahead(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        s_last: f64,
+        top: f64,
+        base: f64,
+        step_mm: f64,
+    ) -> [Option<Corner>; 2] {
+        self.branches(img, view, arc, s_last, top, base).map(|c| c.filter(|c| arc.locate(c.at_mm).0 >= -step_mm))
     }
 
     /// The bead leaving the last sample (arc length `s_last` on `arc`) to
