@@ -854,7 +854,9 @@ pub fn score(sim: &Simulator, tags: &PlateTags, poses: &[[f64; 2]], stop_reason:
             Some("left the bead".into())
         }
     } else if end_error_mm.is_nan() || end_error_mm > PASS_END_MM {
-        if along > PASS_END_MM {
+        // Short of the end (or of one lap) by any amount: the error may be
+        // across the bead as much as along it.
+        if along > 0.0 {
             Some(format!("stopped {}: {stop_reason}", if tags.closed { "before one lap" } else { "before the end" }))
         } else {
             Some(format!("stopped past the end{}", if tags.closed { " (a second lap)" } else { "" }))
@@ -924,6 +926,25 @@ mod tests {
         let beside: Vec<[f64; 2]> = along.iter().map(|q| [q[0] - 3.0 * t[1], q[1] + 3.0 * t[0]]).collect();
         let s = score(&sim, &p.tags, &beside, "bead_end");
         assert!(s.class.as_deref().is_some_and(|c| c.starts_with("left the bead")), "{s:?}");
+    }
+
+    /// Regression (review of the closed-bead scoring): a stop 1 mm short of
+    /// the end and 2 mm beside the bead, 2.2 mm off, was labelled "stopped
+    /// past the end", as only a stop over 2 mm short counted as short.
+    #[test]
+    fn a_stop_short_of_the_end_and_beside_it_is_labelled_short() {
+        let p = plates(3, 50).find(|p| p.tags.path == "line" && p.tags.second.is_none()).unwrap();
+        let sim = Simulator::new(p.scenario.clone());
+        let path = &sim.paths()[0];
+        let len = path.length_mm();
+        let mut run: Vec<[f64; 2]> = (0..=20).map(|k| path.point_at((len - 1.0) * k as f64 / 20.0)).collect();
+        let (a, b) = (path.point_at(0.0), path.point_at(len));
+        let t = scale(sub(b, a), 1.0 / norm(sub(b, a)));
+        let last = run[20];
+        run[20] = [last[0] - 2.0 * t[1], last[1] + 2.0 * t[0]];
+        let s = score(&sim, &p.tags, &run, "bead_end");
+        assert!((s.end_error_mm - 5f64.sqrt()).abs() < 0.01, "{s:?}");
+        assert_eq!(s.class.as_deref(), Some("stopped before the end: bead_end"), "{s:?}");
     }
 
     #[test]
