@@ -909,10 +909,23 @@ mod tests {
         assert!(all.iter().any(|p| p.tags.contrast < 0.07));
     }
 
-    #[test]
-    fn a_run_along_the_bead_passes_and_one_beside_it_fails() {
+    /// A straight bead alone on its plate, and its simulator.
+    fn straight_plate() -> (RandomPlate, Simulator) {
         let p = plates(3, 50).find(|p| p.tags.path == "line" && p.tags.second.is_none()).unwrap();
         let sim = Simulator::new(p.scenario.clone());
+        (p, sim)
+    }
+
+    /// A closed bead (a full circle), and its simulator.
+    fn closed_plate() -> (RandomPlate, Simulator) {
+        let p = plates(5, 200).find(|p| p.tags.closed).unwrap();
+        let sim = Simulator::new(p.scenario.clone());
+        (p, sim)
+    }
+
+    #[test]
+    fn a_run_along_the_bead_passes_and_one_beside_it_fails() {
+        let (p, sim) = straight_plate();
         let path = &sim.paths()[0];
         let len = path.length_mm();
         let along: Vec<[f64; 2]> = (0..=20).map(|k| path.point_at(len * k as f64 / 20.0)).collect();
@@ -933,8 +946,7 @@ mod tests {
     /// past the end", as only a stop over 2 mm short counted as short.
     #[test]
     fn a_stop_short_of_the_end_and_beside_it_is_labelled_short() {
-        let p = plates(3, 50).find(|p| p.tags.path == "line" && p.tags.second.is_none()).unwrap();
-        let sim = Simulator::new(p.scenario.clone());
+        let (p, sim) = straight_plate();
         let path = &sim.paths()[0];
         let len = path.length_mm();
         let mut run: Vec<[f64; 2]> = (0..=20).map(|k| path.point_at((len - 1.0) * k as f64 / 20.0)).collect();
@@ -949,8 +961,7 @@ mod tests {
 
     #[test]
     fn a_closed_bead_passes_after_one_lap_not_at_once() {
-        let p = plates(5, 200).find(|p| p.tags.closed).unwrap();
-        let sim = Simulator::new(p.scenario.clone());
+        let (p, sim) = closed_plate();
         let path = &sim.paths()[0];
         let len = path.length_mm();
         let lap: Vec<[f64; 2]> = (0..=40).map(|k| path.point_at(len * k as f64 / 40.0)).collect();
@@ -967,8 +978,7 @@ mod tests {
     /// A lap of a closed bead ends where the camera began.
     #[test]
     fn a_lap_of_a_closed_bead_ends_where_the_camera_began() {
-        let p = plates(5, 200).find(|p| p.tags.closed).unwrap();
-        let sim = Simulator::new(p.scenario.clone());
+        let (p, sim) = closed_plate();
         let path = &sim.paths()[0];
         let len = path.length_mm();
         // Started 3 mm along the bead, either way round.

@@ -325,6 +325,12 @@ pub struct TrackState {
     pub axis_mm: [f64; 2],
 }
 
+/// How far from the camera, along or across a run of samples, a crater
+/// counts as abreast of it (mm): 2 mm and a bead width.
+fn abreast_mm(width_mm: f64) -> f64 {
+    2.0 + width_mm
+}
+
 /// The run of samples through the camera on the first frame: its ends'
 /// arc lengths and what each is (a crater, where the bead gives way to
 /// plate, or cut by the view's border, the lamp or the table).
@@ -350,7 +356,7 @@ impl RunEnds {
     /// side and goes on for three widths more on the other starts there,
     /// tip or no tip (a crater near a brighter table reads as no tip).
     fn ahead_is_behind(&self, width_mm: f64) -> bool {
-        let (near, far) = (2.0 + width_mm, 2.0 + 4.0 * width_mm);
+        let (near, far) = (abreast_mm(width_mm), 2.0 + 4.0 * width_mm);
         if self.s_hi.abs() <= near && -self.s_lo >= far {
             return true;
         }
@@ -381,8 +387,9 @@ impl RunEnds {
     fn starts_at_camera(&self, width_mm: f64, min_run_mm: f64) -> bool {
         let (start_tip, run_end) =
             if self.ahead_is_behind(width_mm) { (self.ahead_tip, self.s_hi) } else { (self.behind_tip, self.s_lo) };
-        let crater = start_tip.map(|tip| if (tip - run_end).abs() <= 2.0 + width_mm { tip } else { run_end });
-        crater.is_some_and(|s| s.abs() <= 2.0 + width_mm) && self.s_hi - self.s_lo >= min_run_mm.max(3.0 * width_mm)
+        let crater = start_tip.map(|tip| if (tip - run_end).abs() <= abreast_mm(width_mm) { tip } else { run_end });
+        crater.is_some_and(|s| s.abs() <= abreast_mm(width_mm))
+            && self.s_hi - self.s_lo >= min_run_mm.max(3.0 * width_mm)
     }
 }
 
@@ -1033,7 +1040,7 @@ impl BeadTracker {
             // of the camera across the run too, not only along it (a run
             // 30 mm off that starts abreast of the camera is another bead,
             // or a scratch).
-            let start = start && arc.locate([view.pose.x_mm, view.pose.y_mm]).1.abs() <= 2.0 + w.width_px * m;
+            let start = start && arc.locate([view.pose.x_mm, view.pose.y_mm]).1.abs() <= abreast_mm(w.width_px * m);
             // And at its start: the bead goes on to one side of the camera
             // (or both, where it closes on itself), and the shorter side past
             // the start crater's reach does not count: a ridge through the
@@ -1920,7 +1927,7 @@ impl BeadTracker {
                             self.contrast = self.contrast.min(c);
                         } else if fixed {
                             // Unless it turns away from the dark there, into the plate or a darker zone.
-                            match self.branches_ahead(img, &view, &arc, s_max, top, base, lookahead) {
+                            match self.branches(img, &view, &arc, s_max, top, base, lookahead) {
                                 [Some(c), None] | [None, Some(c)] => {
                                     (turn, end_s, end_is_final) =
                                         self.corner_or_junction(d, img, &view, &arc, c, Some(BEFORE_DARK));
@@ -1945,7 +1952,7 @@ impl BeadTracker {
                         } else {
                             // A corner may lie before the dark.
                             if let [Some(c), None] | [None, Some(c)] =
-                                self.branches_ahead(img, &view, &arc, s_max, top, base, lookahead)
+                                self.branches(img, &view, &arc, s_max, top, base, lookahead)
                             {
                                 (turn, end_s, end_is_final) =
                                     self.corner_or_junction(d, img, &view, &arc, c, Some(BEFORE_DARK));
@@ -1959,7 +1966,7 @@ impl BeadTracker {
                         }
                     }
                 }
-                past => match self.branches_ahead(img, &view, &arc, s_max, top, base, lookahead) {
+                past => match self.branches(img, &view, &arc, s_max, top, base, lookahead) {
                     [None, None] => {
                         if let Past::Tip(t) | Past::Bright(t) = past {
                             // The bead gives way to plate, or to something
@@ -2608,33 +2615,18 @@ impl BeadTracker {
         }
     }
 
-    /// [`BeadTracker::branches`] past the last sample at `s_last`, less any
-    /// more than `step_mm` behind the camera: where a whole circle is in
-    /// view, the samples' last is where the arc's length wraps round, half
-    /// a lap behind, and a corner found past it counted as reached (random
-    /// 1-0179: the camera turned onto the circle's far side). Without it,
-    /// what lies past the last sample is judged as where no branch is.
-    #[allow(clippy::too_many_arguments)]
-    fn branches_ahead(
-        &mut self,
-        img: &Frame<u8>,
-        view: &View,
-        arc: &Arc,
-        s_last: f64,
-        top: f64,
-        base: f64,
-        step_mm: f64,
-    ) -> [Option<Corner>; 2] {
-        self.branches(img, view, arc, s_last, top, base).map(|c| c.filter(|c| arc.locate(c.at_mm).0 >= -step_mm))
-    }
-
     /// The bead leaving the last sample (arc length `s_last` on `arc`) to
     /// the left and to the right: straight probes 20 to 110° off the
     /// heading, each read by profiles across it every half width from 1 to 5
     /// bead widths out (a wide bead in a small view leaves room for few) for
     /// a ridge of the learned width and contrast. The best direction
     /// each side (three in four of the profiles in view a ridge, at least
-    /// three) is a corner where its line meets the heading's.
+    /// three) is a corner where its line meets the heading's. A corner more
+    /// than `step_mm` behind the camera is none: where a whole circle is in
+    /// view, the samples' last is where the arc's length wraps round, half a
+    /// lap behind, and a corner found past it counted as reached (random
+    /// 1-0179: the camera turned onto the circle's far side).
+    #[allow(clippy::too_many_arguments)]
     fn branches(
         &mut self,
         img: &Frame<u8>,
@@ -2643,6 +2635,7 @@ impl BeadTracker {
         s_last: f64,
         top: f64,
         base: f64,
+        step_mm: f64,
     ) -> [Option<Corner>; 2] {
         let m = self.calib.mm_per_px;
         let w = self.width_mm;
@@ -2760,7 +2753,7 @@ impl BeadTracker {
             }
         }
         (self.shape.found, self.shape.hits, self.shape.best) = (found, hits, best_pts);
-        out
+        out.map(|c| c.filter(|c| arc.locate(c.at_mm).0 >= -step_mm))
     }
 
     /// One probe profile across `normal` at `q` (workobject mm), read for a
