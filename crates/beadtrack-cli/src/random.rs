@@ -364,6 +364,17 @@ mod tests {
         assert_eq!(class_of(1, 179), None);
     }
 
+    /// Regression (random plate 1-0070, "stopped before the end" 52 mm
+    /// short): in a 117 mm view of a 1.2 mm polyline bead, one arc through
+    /// the samples of both legs about a 56° corner 47 mm behind the camera
+    /// missed the leg the camera was on by 3.7 mm at the camera. The tip was
+    /// sought along that arc, off the bead, and found there. The leg past a
+    /// corner behind is fitted alone now.
+    #[test]
+    fn an_old_leg_far_behind_does_not_bend_the_arc_off_the_leg_ahead() {
+        assert_eq!(class_of(1, 70), None);
+    }
+
     /// Regression (random plate 2-0119, `small_increment` at the first
     /// frame's second image): a 4.5 mm bead ran from its start crater under
     /// the camera into the lamp's dark zone; its chain lay along its crown

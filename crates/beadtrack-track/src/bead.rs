@@ -1747,12 +1747,27 @@ impl BeadTracker {
             self.filter = predicted;
             return self.lost(d, &view, format_args!("no arc fits the samples"));
         }
+        // The leg the camera is on: behind a corner behind the camera the
+        // samples are the old leg, and one arc through both cuts the corner
+        // and misses the leg ahead (random 1-0070: by 3.7 mm at the camera on
+        // a 1.2 mm bead, whose tip was then sought off it). Fit the leg alone.
+        let first = self.leg_start(&arc, fit, points, here);
+        if first > 0 {
+            let leg = &r.samples[first..];
+            points.clear();
+            points.extend(leg.iter().map(|s| s.mm));
+            if !fit_arc_into(&arc, points, prior_k, sigma_mm, span_mm, fit_scratch, fit) {
+                self.filter = predicted;
+                return self.lost(d, &view, format_args!("no arc fits the samples"));
+            }
+            d.rejected.push_fmt(format_args!("{first} samples on the leg before a corner behind, not fitted"));
+        }
         let outliers = fit.inliers.iter().filter(|k| !**k).count();
         if outliers > 0 {
             d.rejected.push_fmt(format_args!("{outliers} samples off the fitted axis (outliers)"));
         }
         samples.clear();
-        samples.extend(r.samples.iter().zip(&fit.inliers).filter(|(_, k)| **k).map(|(s, _)| *s));
+        samples.extend(r.samples[first..].iter().zip(&fit.inliers).filter(|(_, k)| **k).map(|(s, _)| *s));
         if samples.len() < self.cfg.min_samples {
             self.filter = predicted;
             return self.lost(d, &view, format_args!("{} bead samples after outliers", samples.len()));
@@ -1882,7 +1897,8 @@ impl BeadTracker {
         // A corner among the samples (a moderate turn the profiles still
         // cross), else what lies past the last sample: the end, a sharp
         // corner, or a junction.
-        let found = if close_s.is_none() { self.corner_in(img, &view, &arc, r, points) } else { None };
+        let found =
+            if close_s.is_none() { self.corner_in(img, &view, &arc, &r.samples[first..], points) } else { None };
         let mut turn = None;
         let mut end_s = None;
         // An end at a junction or where the bead closes on itself is final:
@@ -2284,19 +2300,84 @@ impl BeadTracker {
         )
     }
 
-    /// A corner among the frame's samples (all of them, outliers of one arc
-    /// included) that one arc fits much worse than two lines, not behind
-    /// the camera.
+    /// The index of the first sample of the leg the camera at `here` is on:
+    /// past the last corner behind it among `points` (the samples, fitted by
+    /// `fit` about `reference`; its outliers left out) where two straight
+    /// runs fit them far better than any arc, with enough samples past it
+    /// for a fit; 0 if none.
+    fn leg_start(&mut self, reference: &Arc, fit: &ArcFit, points: &[[f64; 2]], here: [f64; 2]) -> usize {
+        let fitted = reference.shifted(fit.state[0], fit.state[1], fit.state[2]);
+        let w = self.width_mm;
+        let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * w);
+        let behind = -(0.25 * w).max(0.5);
+        let min_turn = 12f64.to_radians();
+        let (s_cam, _) = fitted.locate(here);
+        let keep = self.cfg.min_samples.max(8);
+        // The inliers only: stray samples past the end fit a line of their own.
+        let mut pts = std::mem::take(&mut self.shape.hits);
+        pts.clear();
+        pts.extend(points.iter().zip(&fit.inliers).filter(|(_, k)| **k).map(|(p, _)| *p));
+        let (mut first, mut s_first) = (0, f64::NEG_INFINITY);
+        // A large view can hold more than one corner behind.
+        for _ in 0..3 {
+            let Some(from) = pts.iter().position(|p| fitted.locate(*p).0 - s_cam > s_first) else { break };
+            let leg = &pts[from..];
+            let rss: f64 = leg.iter().map(|p| fitted.locate(*p).1.powi(2)).sum();
+            let Some((c, runs_rss)) = two_segments(leg, rss, sigma, min_turn, 4, 0.3, &mut self.shape.segments) else {
+                break;
+            };
+            let s_c = fitted.locate(c.at_mm).0 - s_cam;
+            // The camera on the later run (past a turn of over 90° the bead
+            // folds back, and its later leg lies behind in arc length).
+            let off_line = |heading: f64| {
+                let (dx, dy) = (here[0] - c.at_mm[0], here[1] - c.at_mm[1]);
+                (dx * heading.sin() - dy * heading.cos()).abs()
+            };
+            if off_line(c.heading_rad) >= off_line(c.heading_rad - c.turn_rad) {
+                break;
+            }
+            // The two runs fit the samples, and far better than an arc of any
+            // curvature (the fit holds its curvature over a short span). (The
+            // free fit allocates; it is rare: a corner behind, no frame's.)
+            if s_c > behind || runs_rss > 9.0 * sigma * sigma * leg.len() as f64 {
+                break;
+            }
+            let Some(free) = fit_arc(&fitted, leg, 0.0, sigma, 0.0) else { break };
+            let free_arc = fitted.shifted(free.state[0], free.state[1], free.state[2]);
+            let free_rss: f64 = leg.iter().map(|p| free_arc.locate(*p).1.powi(2)).sum();
+            if two_segments(leg, free_rss, sigma, min_turn, 4, 0.3, &mut self.shape.segments).is_none() {
+                break;
+            }
+            let cut = s_c + 0.5 * w;
+            if leg.iter().filter(|p| fitted.locate(**p).0 - s_cam > cut).count() < keep {
+                break;
+            }
+            // Only where the arc misses the leg past it by half a width: off
+            // the bead's body, where a probe from the arc finds no bead.
+            let miss = leg.iter().map(|p| fitted.locate(*p)).filter(|(a, _)| *a - s_cam > cut).map(|(_, l)| l.abs());
+            if miss.fold(0.0, f64::max) <= 0.5 * w {
+                break;
+            }
+            s_first = cut;
+            first = points.iter().position(|p| fitted.locate(*p).0 - s_cam > cut).unwrap_or(0);
+        }
+        self.shape.hits = pts;
+        first
+    }
+
+    /// A corner among the samples of the leg the camera is on (all of them,
+    /// outliers of one arc included) that one arc fits much worse than two
+    /// lines, not behind the camera.
     fn corner_in(
         &mut self,
         img: &Frame<u8>,
         view: &View,
         arc: &Arc,
-        r: &Reading,
+        leg: &[Sample],
         points: &mut Vec<[f64; 2]>,
     ) -> Option<Corner> {
         points.clear();
-        points.extend(r.samples.iter().map(|s| s.mm));
+        points.extend(leg.iter().map(|s| s.mm));
         let sigma = self.cfg.filter.sample_sigma_mm.max(0.05 * self.width_mm);
         let behind = -(0.25 * self.width_mm).max(0.5);
         let min_turn = 12f64.to_radians();
