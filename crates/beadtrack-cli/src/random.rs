@@ -364,6 +364,16 @@ mod tests {
         assert_eq!(class_of(1, 179), None);
     }
 
+    /// Regression (random plate 1-0095, "left the bead" by 3.2 mm at the
+    /// seventh image): on a faint straight bead beside a lamp's glow, the
+    /// fit started from the prediction's bend and settled in it, scattering
+    /// the samples; the camera was sent off the bead. A fit that scatters
+    /// them by a fifth of the width is tried again from straight now.
+    #[test]
+    fn a_fit_caught_in_the_predictions_bend_is_tried_from_straight() {
+        assert_eq!(class_of(1, 95), None);
+    }
+
     /// Regression (random plate 1-0070, "stopped before the end" 52 mm
     /// short): in a 117 mm view of a 1.2 mm polyline bead, one arc through
     /// the samples of both legs about a 56° corner 47 mm behind the camera

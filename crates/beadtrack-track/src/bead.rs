@@ -1747,6 +1747,20 @@ impl BeadTracker {
             self.filter = predicted;
             return self.lost(d, &view, format_args!("no arc fits the samples"));
         }
+        // A fit that scatters the samples by a fifth of the bead's width is
+        // caught in a bend that the prediction brought (random 6-0098: a first
+        // arc of 18 mm radius, from a start crater's rounded end, held on a
+        // straight bead with a scatter of 2.8 mm): fit again from straight,
+        // and keep the tighter. (Rare, so its memory is its own.)
+        if fit.sigma_mm > (0.2 * self.width_mm).max(3.0 * sigma_mm) && prior_k != 0.0 {
+            let mut straight = ArcFit::default();
+            if fit_arc_into(&arc, points, 0.0, sigma_mm, span_mm, fit_scratch, &mut straight)
+                && straight.sigma_mm < fit.sigma_mm
+            {
+                *fit = straight;
+                d.rejected.push("the fit was caught in the prediction's bend: fitted again from straight");
+            }
+        }
         // The leg the camera is on: behind a corner behind the camera the
         // samples are the old leg, and one arc through both cuts the corner
         // and misses the leg ahead (random 1-0070: by 3.7 mm at the camera on
