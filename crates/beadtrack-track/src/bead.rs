@@ -1750,8 +1750,11 @@ impl BeadTracker {
         // A fit that scatters the samples by a fifth of the bead's width is
         // caught in a bend that the prediction brought (random 6-0098: a first
         // arc of 18 mm radius, from a start crater's rounded end, held on a
-        // straight bead with a scatter of 2.8 mm): fit again from straight,
-        // and keep the tighter. (Rare, so its memory is its own.)
+        // straight bead with a scatter of 2.8 mm; random 1-0095): fit again
+        // from straight, and keep the tighter. Each scatter is over its own
+        // fit's inliers, so a line may win by dropping a leg; one capped cost
+        // over all the samples instead lost 4 plates of 3400 (blocks 1 to 17).
+        // (Rare, so its memory is its own.)
         if fit.sigma_mm > (0.2 * self.width_mm).max(3.0 * sigma_mm) && prior_k != 0.0 {
             let mut straight = ArcFit::default();
             if fit_arc_into(&arc, points, 0.0, sigma_mm, span_mm, fit_scratch, &mut straight)
@@ -2373,7 +2376,10 @@ impl BeadTracker {
                 break;
             }
             s_first = cut;
-            first = points.iter().position(|p| fitted.locate(*p).0 - s_cam > cut).unwrap_or(0);
+            // The first inlier past it: an outlier far off the old leg can
+            // project past the cut.
+            first =
+                points.iter().zip(&fit.inliers).position(|(p, k)| *k && fitted.locate(*p).0 - s_cam > cut).unwrap_or(0);
         }
         self.shape.hits = pts;
         first
