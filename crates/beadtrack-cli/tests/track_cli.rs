@@ -431,11 +431,19 @@ fn check_consistent(dir: &std::path::Path) -> usize {
 fn killed_runs_keep_every_logged_frame() {
     let trials: u64 = std::env::var("BEADTRACK_KILL_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(12);
     let tmp = tempfile::tempdir().unwrap();
-    // How long a whole run takes here, to spread the kills over it.
-    let t0 = std::time::Instant::now();
-    let whole = tmp.path().join("whole");
-    ok_json(&beadtrack(&["track", "--json", "--out", whole.to_str().unwrap()]));
-    let span_ms = t0.elapsed().as_millis() as u64;
+    // How long a whole run takes here, to spread the kills over it: the
+    // quicker of two warm runs, and the kills within its first three
+    // quarters. (Timed once, cold, on a busy shared machine, the later runs
+    // were quicker than the span and only 5 of 12 were killed mid-run, a
+    // failure of .ci/run at 1b6b911 with nothing wrong in the run directory.)
+    let mut span_ms = u64::MAX;
+    for k in 0..2 {
+        let t0 = std::time::Instant::now();
+        let whole = tmp.path().join(format!("whole{k}"));
+        ok_json(&beadtrack(&["track", "--json", "--out", whole.to_str().unwrap()]));
+        span_ms = span_ms.min(t0.elapsed().as_millis() as u64);
+    }
+    let span_ms = span_ms * 3 / 4;
     let (mut killed, mut logged_total, mut cut_lines) = (0, 0, 0);
     let mut state = 0x9e37_79b9_7f4a_7c15_u64;
     for trial in 0..trials {
