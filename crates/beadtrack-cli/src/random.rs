@@ -385,6 +385,30 @@ mod tests {
         assert_eq!(class_of(1, 70), None);
     }
 
+    /// Regression (random plate 2-0120, "left the bead" at the first move):
+    /// past the start crater of a 1.1 mm bead, the profiles along its axis
+    /// crossed machining stripes in line with it, a sixth of its contrast,
+    /// and its run went on through the camera both ways: no start. A stripe
+    /// that the bead cut beside the camera "started" there instead, and was
+    /// followed. Samples under the fraction of the bead's contrast over its
+    /// plate (taken under the camera) are no part of its run.
+    #[test]
+    fn machining_stripes_past_a_start_crater_do_not_hide_the_start() {
+        assert_eq!(class_of(2, 120), None);
+    }
+
+    /// Regression (random plate 5-0139, `small_increment` at the second
+    /// image): the camera was put at the start crater of a 4.3 mm bead, 4.6 mm
+    /// from the plate's edge. Past the crater lay the darker table, so that
+    /// end read as cut, while the far end of the 16.6 mm run was the near
+    /// side of a gap, a tip. The tips sent the camera to the crater. The run
+    /// ends abreast of the camera and goes on for over two widths the other
+    /// way: it starts here, whatever its far end is.
+    #[test]
+    fn a_start_crater_at_the_plates_edge_is_not_taken_for_a_cut_end() {
+        assert_eq!(class_of(5, 139), None);
+    }
+
     /// Regression (random plate 2-0119, `small_increment` at the first
     /// frame's second image): a 4.5 mm bead ran from its start crater under
     /// the camera into the lamp's dark zone; its chain lay along its crown

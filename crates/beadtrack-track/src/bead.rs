@@ -353,10 +353,12 @@ impl RunEnds {
     ///
     /// Before the tips, the camera's place: it was put at the start, so a
     /// run that ends abreast of it (within 2 mm and a bead width) on one
-    /// side and goes on for three widths more on the other starts there,
-    /// tip or no tip (a crater near a brighter table reads as no tip).
+    /// side and goes on for two widths more on the other starts there,
+    /// tip or no tip (a crater near a brighter table reads as no tip; a
+    /// crater at a plate edge reads as cut: random 5-0139, whose 16.6 mm
+    /// run up to a gap fell short of the three widths once asked).
     fn ahead_is_behind(&self, width_mm: f64) -> bool {
-        let (near, far) = (abreast_mm(width_mm), 2.0 + 4.0 * width_mm);
+        let (near, far) = (abreast_mm(width_mm), 2.0 + 3.0 * width_mm);
         if self.s_hi.abs() <= near && -self.s_lo >= far {
             return true;
         }
@@ -647,6 +649,8 @@ pub struct BeadTracker {
     filter: Option<BeadFilter>,
     width_mm: f64,
     contrast: f64,
+    /// This frame's stretch: the counts at level 0 and the counts a level.
+    stretch_counts: (f64, f64),
     rejected_in_row: usize,
     search: Option<Search>,
     last_good: Option<[f64; 2]>,
@@ -723,6 +727,7 @@ impl BeadTracker {
             filter: None,
             width_mm: f64::NAN,
             contrast: f64::NAN,
+            stretch_counts: (0.0, 1.0),
             rejected_in_row: 0,
             search: None,
             last_good: None,
@@ -1352,7 +1357,26 @@ impl BeadTracker {
     /// its ends is: a crater, where the bead gives way to plate, or cut.
     fn run_ends(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, r: &Reading) -> RunEnds {
         let m = self.calib.mm_per_px;
-        let mut along: Vec<f64> = r.samples.iter().map(|s| arc.locate(s.mm).0).collect();
+        // The bead's own contrast over its plate, under the camera: samples
+        // much fainter are texture the profiles cross in line with it
+        // (machining stripes past a start crater: random 2-0120), no run of
+        // it. (Over the plate: a bead fading into the lamp's zone is fainter
+        // on a darker plate, and still the bead: 7-0011.)
+        let reach = (2.0 * self.width_mm).max(1.0);
+        let under = median(
+            r.samples
+                .iter()
+                .filter(|s| arc.locate(s.mm).0.abs() <= reach)
+                .map(|s| self.relative(s.contrast, s.base))
+                .collect(),
+        );
+        let faintest = if under.is_finite() { self.cfg.contrast_fraction * under } else { f64::NEG_INFINITY };
+        let mut along: Vec<f64> = r
+            .samples
+            .iter()
+            .filter(|s| !(self.relative(s.contrast, s.base) < faintest))
+            .map(|s| arc.locate(s.mm).0)
+            .collect();
         along.sort_unstable_by(f64::total_cmp);
         let near = along.iter().enumerate().min_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).map_or(0, |(i, _)| i);
         let gap = (3.0 * self.cfg.slice_px * m).max(1.5 * self.width_mm);
@@ -1597,6 +1621,11 @@ impl BeadTracker {
             return self.stop(d, StopReason::FrameError { message: "an empty frame".into() });
         }
         self.settle([pose.x_mm, pose.y_mm]);
+        self.stretch_counts = if det.stretch_low.is_finite() && det.stretch_high > det.stretch_low {
+            (det.stretch_low, (det.stretch_high - det.stretch_low) / 255.0)
+        } else {
+            (0.0, 1.0)
+        };
         let calib = self.calib.clone();
         let view = View {
             calib: &calib,
@@ -2542,6 +2571,14 @@ impl BeadTracker {
                 (None, Some(arc.locate(at).0), true)
             }
         }
+    }
+
+    /// Contrast `c` over plate level `base` (levels of the median image),
+    /// in the camera's counts: a shadow or the lamp's falloff scales plate
+    /// and bead alike, and this ratio with them.
+    fn relative(&self, c: f64, base: f64) -> f64 {
+        let (low, k) = self.stretch_counts;
+        c * k / (low + base * k)
     }
 
     /// The bead's levels, for telling more of it (a branch, a gap's far
