@@ -551,6 +551,7 @@ fn rank_chains(
     mm_per_px: f64,
     searching: bool,
     measured: Option<&[Option<Measured>]>,
+    texture: &[bool],
 ) -> Vec<usize> {
     let centre = view.centre.sub(view.roi);
     let width = |i: usize| measured.and_then(|w| w[i]).map(|m| m.width_px);
@@ -571,11 +572,54 @@ fn rank_chains(
             if measured.is_some() && width(i).is_none() {
                 score *= 1e-3;
             }
+            if texture.get(i).copied().unwrap_or(false) {
+                score *= 1e-2;
+            }
             (i, score)
         })
         .collect();
     scored.sort_by(|a, b| b.1.total_cmp(&a.1));
     scored.into_iter().map(|(i, _)| i).collect()
+}
+
+/// Whether chain `i` is one of a periodic texture's ridges (machining
+/// stripes, a bead's ripples across it): about its middle point, a chain
+/// of like scale and strength runs parallel on each side, at the same
+/// spacing. A bead has no such twins: a second bead beside it lies on one
+/// side, and scratches cross at random angles and spacings. (The middle:
+/// where the bead cuts the stripes, their pieces end abreast of each
+/// other, and near the camera none is abreast of another's end.)
+fn periodic_texture(chains: &[RidgeChain], i: usize) -> bool {
+    let a = &chains[i];
+    let Some(mid) = a.points.get(a.points.len() / 2) else { return false };
+    let (pa, na) = (mid.point, mid.normal);
+    let reach = 6.0 * a.scale_px.max(2.0);
+    let (mut left, mut right) = (f64::INFINITY, f64::INFINITY);
+    for (j, b) in chains.iter().enumerate() {
+        let like = |x: f64, y: f64| x <= 2.0 * y && y <= 2.0 * x;
+        if j == i || !like(b.scale_px, a.scale_px) || !like(b.strength, a.strength) {
+            continue;
+        }
+        let Some((j0, _)) = b.nearest(pa) else { continue };
+        let (pb, nb) = (b.points[j0].point, b.points[j0].normal);
+        let (dx, dy) = (pb.x - pa.x, pb.y - pa.y);
+        let perp = dx * na.x + dy * na.y;
+        let along = -dx * na.y + dy * na.x;
+        // Parallel within 10°, abreast, and within a few widths.
+        if (nb.x * na.x + nb.y * na.y).abs() < 0.985
+            || along.abs() > 0.25 * perp.abs()
+            || perp.abs() > reach
+            || perp.abs() < a.scale_px
+        {
+            continue;
+        }
+        if perp > 0.0 {
+            right = right.min(perp);
+        } else {
+            left = left.min(-perp);
+        }
+    }
+    left.is_finite() && right.is_finite() && left <= 1.33 * right && right <= 1.33 * left
 }
 
 /// The narrowest bead acquired (half-height width, px): beads are at least
@@ -934,7 +978,12 @@ impl BeadTracker {
         let m = self.calib.mm_per_px;
         let centre = view.centre.sub(view.roi);
         // The strongest few near the camera, measured across.
-        let first = rank_chains(&chains, view, m, prefer.is_some(), None);
+        let first = rank_chains(&chains, view, m, prefer.is_some(), None, &[]);
+        // Of those, the ridges of a periodic texture rank last.
+        let mut texture = vec![false; chains.len()];
+        for &i in first.iter().take(8) {
+            texture[i] = periodic_texture(&chains, i);
+        }
         let mut widths = vec![None; chains.len()];
         // A ridge wider than any weld is the plate between dark zones.
         let widest_px = self.cfg.max_width_mm / m;
@@ -945,7 +994,7 @@ impl BeadTracker {
         if tracing::enabled!(tracing::Level::TRACE) {
             tracing::trace!("TIME measured {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
         }
-        let order = rank_chains(&chains, view, m, prefer.is_some(), Some(&widths));
+        let order = rank_chains(&chains, view, m, prefer.is_some(), Some(&widths), &texture);
         if tracing::enabled!(tracing::Level::TRACE) {
             tracing::trace!("TIME ranked {:.2} ms", t0.elapsed().as_secs_f64() * 1e3);
         }
@@ -956,12 +1005,13 @@ impl BeadTracker {
                     c.points.iter().map(|p| [p.point.x + view.roi.x, p.point.y + view.roi.y]).collect();
                 let (mw, mt, mb) = widths[i].map_or((-1.0, -1.0, -1.0), |w| (w.width_px, w.top, w.base));
                 tracing::trace!(
-                    "CHAIN {{\"rank\": {i}, \"level\": {}, \"scale\": {:.1}, \"width\": {mw:.1}, \"top\": {mt:.1}, \"base\": {mb:.1}, \"strength\": {:.1}, \"response\": {:.2}, \"len\": {:.0}, \"pts\": {:?}}}",
+                    "CHAIN {{\"rank\": {i}, \"level\": {}, \"scale\": {:.1}, \"width\": {mw:.1}, \"top\": {mt:.1}, \"base\": {mb:.1}, \"strength\": {:.1}, \"response\": {:.2}, \"len\": {:.0}, \"texture\": {}, \"pts\": {:?}}}",
                     c.level,
                     c.scale_px,
                     c.strength,
                     c.response,
                     c.length_px,
+                    texture[i],
                     pts
                 );
             }
@@ -988,7 +1038,11 @@ impl BeadTracker {
         }
         let learned = (self.width_mm, self.contrast);
         let mut best: Option<(usize, bool, f64)> = None;
-        let mut tries: Vec<usize> = order.iter().copied().take(4).collect();
+        // (A periodic texture's ridges only when nothing else is there.)
+        let mut tries: Vec<usize> = order.iter().copied().filter(|&i| !texture[i]).take(4).collect();
+        if tries.is_empty() {
+            tries.extend(order.iter().copied().take(4));
+        }
         let (mut k, mut ray_tried) = (0, false);
         let mut read_arcs: Vec<(Arc, f64)> = Vec::with_capacity(5);
         while k < tries.len() || !ray_tried {
@@ -3092,6 +3146,46 @@ mod tests {
             }
         }
         StageImages { median, morph, ..StageImages::default() }
+    }
+
+    /// A straight chain through `p` with unit direction `dir`, 100 px long.
+    fn line_chain(p: [f64; 2], dir: [f64; 2], scale_px: f64, strength: f64) -> RidgeChain {
+        let normal = Point2::new(-dir[1], dir[0]);
+        let points = (-50..=50)
+            .map(|k| beadtrack_vision::ridge::RidgePoint {
+                point: Point2::new(p[0] + f64::from(k) * dir[0], p[1] + f64::from(k) * dir[1]),
+                normal,
+                strength: strength as f32,
+                contrast: 10.0,
+            })
+            .collect();
+        RidgeChain {
+            points,
+            scale_px,
+            length_px: 100.0,
+            strength,
+            contrast: 10.0,
+            response: 1.0,
+            ..RidgeChain::default()
+        }
+    }
+
+    /// Machining stripes are ridges at one spacing, each with a like twin on
+    /// either side; a bead across them, a bead beside one other, and the
+    /// stripes at the field's edge are not.
+    #[test]
+    fn evenly_spaced_parallel_ridges_are_texture_and_a_bead_is_not() {
+        let along = [1.0, 0.0];
+        let mut chains: Vec<RidgeChain> =
+            (0..5).map(|k| line_chain([160.0, 60.0 + 26.0 * f64::from(k)], along, 8.0, 14.0)).collect();
+        // A bead across the stripes at 36°, wider and stronger.
+        let (c, s) = (36f64.to_radians().cos(), 36f64.to_radians().sin());
+        chains.push(line_chain([160.0, 128.0], [c, s], 32.0, 43.0));
+        // Two beads side by side, 40 px apart, elsewhere.
+        chains.push(line_chain([400.0, 300.0], [0.0, 1.0], 8.0, 14.0));
+        chains.push(line_chain([440.0, 300.0], [0.0, 1.0], 8.0, 14.0));
+        let texture: Vec<bool> = (0..chains.len()).map(|i| periodic_texture(&chains, i)).collect();
+        assert_eq!(texture, [false, true, true, true, false, false, false, false]);
     }
 
     fn det() -> BeadDetection {
