@@ -385,6 +385,17 @@ mod tests {
         assert_eq!(class_of(1, 70), None);
     }
 
+    /// Regression (random plate 3-0052, "went past the end" by 6.1 mm):
+    /// 4.9 mm past the end crater of a 2.9 mm bead, in line with it, the
+    /// bevel of the plate's edge read as six ridges whose flanks fell to the
+    /// darker table: twice the bead's contrast over the plate. Taken for a
+    /// faint stretch of the bead, it drew the camera past the end. A run past
+    /// a space after a tip is the bead's only at its relative contrast.
+    #[test]
+    fn a_plate_edge_in_line_past_the_end_is_no_more_bead() {
+        assert_eq!(class_of(3, 52), None);
+    }
+
     /// Regression (random plate 2-0120, "left the bead" at the first move):
     /// past the start crater of a 1.1 mm bead, the profiles along its axis
     /// crossed machining stripes in line with it, a sixth of its contrast,

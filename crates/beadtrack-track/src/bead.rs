@@ -1976,6 +1976,35 @@ impl BeadTracker {
                 along.truncate(k);
             }
         }
+        // Past a shorter space after a tip with plate past it, a run whose
+        // contrast over its plate is not the bead's is something else in
+        // line: the bevel of a plate's edge (random 3-0052: flanks falling to
+        // the table, twice the bead's relative contrast), a scratch. (The
+        // ratio, not the levels: more of the bead past a gap, nearer the
+        // lamp, has other levels and the same ratio: 2-0084.)
+        let space = self.width_mm.max(3.0 * self.cfg.slice_px * m);
+        if let Some(k) = (1..along.len()).find(|&k| along[k] > 0.0 && along[k] - along[k - 1] > space) {
+            let (near_max, far_min) = (along[k - 1], along[k]);
+            let (low, kc) = self.stretch_counts;
+            let mut rel_median = |far: bool| {
+                values.clear();
+                values.extend(
+                    samples
+                        .iter()
+                        .filter(|sm| (arc.locate(sm.mm).0 >= far_min - 1e-9) == far)
+                        .map(|sm| sm.contrast * kc / (low + sm.base * kc)),
+                );
+                if values.is_empty() { f64::NAN } else { median_in(values) }
+            };
+            let (near_rel, far_rel) = (rel_median(false), rel_median(true));
+            let room =
+                self.cfg.end_confirm_mm.min(far_min - near_max - self.width_mm).max(0.5 * self.cfg.end_confirm_mm);
+            if (far_rel > 1.6 * near_rel || 1.6 * far_rel < near_rel)
+                && matches!(self.end_past(img, &view, &arc, near_max, 1.0, top, base, room), Past::Tip(_))
+            {
+                along.truncate(k);
+            }
+        }
         let s_max = along.last().copied().unwrap_or(0.0);
         // Bead on the axis past a gap, too short a run to keep because the
         // view's edge cuts it: a far side half in view.
