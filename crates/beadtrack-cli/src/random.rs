@@ -385,6 +385,19 @@ mod tests {
         assert_eq!(class_of(1, 70), None);
     }
 
+    /// Regression (random plate 3-0095, stopped with `bead_end` 91 mm short):
+    /// at a 52° corner on a heavily scratched plate, the probe along the new
+    /// leg found the bead in 4 of its 9 profiles and no other probe more than
+    /// 3; three quarters were asked, and the corner read as the end. Half,
+    /// and four at least, now turn (or a probe that stands out three times
+    /// over the median one). A probe's hits on bead tracked before do not
+    /// count: a near-circle's start beside its end is no new leg (2-0182).
+    #[test]
+    fn a_corner_on_a_scratched_plate_is_turned_and_a_near_circles_start_is_no_leg() {
+        assert_eq!(class_of(3, 95), None);
+        assert_eq!(class_of(2, 182), None);
+    }
+
     /// Regression (random plate 3-0052, "went past the end" by 6.1 mm):
     /// 4.9 mm past the end crater of a 2.9 mm bead, in line with it, the
     /// bevel of the plate's edge read as six ridges whose flanks fell to the

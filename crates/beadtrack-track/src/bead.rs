@@ -2872,12 +2872,21 @@ impl BeadTracker {
         let least = self.cfg.min_contrast;
         let in_darker_zone = |f: &ProfileFeature| f.base < base - level_tol && f.top < top && f.contrast >= least;
         let width_px = w / m;
+        // Bead tracked before is no branch: a bead that nears its own start
+        // (a near-circle) shows it beside its end.
+        let before_mm = self.progress_mm - (2.0 * step_mm + 2.0 * w).clamp(10.0, 60.0);
         let mut out = [None, None];
         let mut found = std::mem::take(&mut self.shape.found);
         let mut hits = std::mem::take(&mut self.shape.hits);
         let mut best_pts = std::mem::take(&mut self.shape.best);
         for (side, sign) in [(0usize, 1.0f64), (1, -1.0)] {
             let mut best: Option<(usize, f64)> = None;
+            // Short of that, the probe that stands out: four hits at least,
+            // three times the median probe's (random 2-0137: 4 of 9 at a
+            // 49° corner under noise of a third of its contrast, 1 a probe).
+            let mut standout: Option<(usize, f64)> = None;
+            let mut standout_pts: Vec<[f64; 2]> = Vec::new();
+            let mut hit_counts = [0usize; 19];
             for k in 0..=18 {
                 let phi = heading + sign * (20.0 + 5.0 * f64::from(k)).to_radians();
                 let u = [phi.cos(), phi.sin()];
@@ -2917,6 +2926,10 @@ impl BeadTracker {
                     }
                     in_view += 1;
                     if let Some((off, f)) = hit {
+                        let p = [q[0] + off * normal[0], q[1] + off * normal[1]];
+                        if self.track.seen_before(p, before_mm) {
+                            continue;
+                        }
                         widths[hits.len()] = f.width;
                         faint += usize::from(in_darker_zone(&f) && (f.base - base).abs() > level_tol);
                         hits.push([q[0] + off * normal[0], q[1] + off * normal[1]]);
@@ -2928,7 +2941,21 @@ impl BeadTracker {
                 let ws = &widths[..hits.len()];
                 let steady =
                     ws.iter().copied().fold(0.0, f64::max) <= 1.4 * ws.iter().copied().fold(f64::INFINITY, f64::min);
-                let ok = in_view >= 3 && 4 * hits.len() >= 3 * in_view && (faint == 0 || steady);
+                // Three quarters of the profiles in view find it, or half of them
+                // and four at least: scratches and noise break a faint leg's
+                // ridge (random 3-0095: 4 of 9 at a 52° corner, none off it).
+                let most = 4 * hits.len() >= 3 * in_view || (hits.len() >= 4 && 2 * hits.len() >= in_view);
+                let ok = in_view >= 3 && most && (faint == 0 || steady);
+                hit_counts[k as usize] = hits.len();
+                if !ok
+                    && hits.len() >= 4
+                    && (faint == 0 || steady)
+                    && standout.is_none_or(|(h, c)| hits.len() > h || (hits.len() == h && contrast_sum > c))
+                {
+                    standout = Some((hits.len(), contrast_sum));
+                    standout_pts.clear();
+                    standout_pts.extend_from_slice(&hits);
+                }
                 if tracing::enabled!(tracing::Level::TRACE) {
                     tracing::trace!(
                         "PROBE frame {} side {side} phi {:.0} in_view {in_view} hits {}",
@@ -2941,6 +2968,16 @@ impl BeadTracker {
                     best = Some((hits.len(), contrast_sum));
                     best_pts.clear();
                     best_pts.extend_from_slice(&hits);
+                }
+            }
+            if best.is_none()
+                && let Some((h, c)) = standout
+            {
+                hit_counts.sort_unstable();
+                if h >= 3 * hit_counts[9].max(1) {
+                    best = Some((h, c));
+                    best_pts.clear();
+                    best_pts.extend_from_slice(&standout_pts);
                 }
             }
             if best.is_some() {
