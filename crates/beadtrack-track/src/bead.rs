@@ -1428,7 +1428,10 @@ impl BeadTracker {
         let mut along: Vec<f64> = r
             .samples
             .iter()
-            .filter(|s| !(self.relative(s.contrast, s.base) < faintest))
+            .filter(|s| {
+                let rel = self.relative(s.contrast, s.base);
+                rel >= faintest || rel.is_nan()
+            })
             .map(|s| arc.locate(s.mm).0)
             .collect();
         along.sort_unstable_by(f64::total_cmp);
