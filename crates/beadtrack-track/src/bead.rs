@@ -1988,14 +1988,13 @@ impl BeadTracker {
         let space = self.width_mm.max(3.0 * self.cfg.slice_px * m);
         if let Some(k) = (1..along.len()).find(|&k| along[k] > 0.0 && along[k] - along[k - 1] > space) {
             let (near_max, far_min) = (along[k - 1], along[k]);
-            let (low, kc) = self.stretch_counts;
             let mut rel_median = |far: bool| {
                 values.clear();
                 values.extend(
                     samples
                         .iter()
                         .filter(|sm| (arc.locate(sm.mm).0 >= far_min - 1e-9) == far)
-                        .map(|sm| sm.contrast * kc / (low + sm.base * kc)),
+                        .map(|sm| self.relative(sm.contrast, sm.base)),
                 );
                 if values.is_empty() { f64::NAN } else { median_in(values) }
             };
