@@ -398,6 +398,29 @@ mod tests {
         assert_eq!(class_of(2, 182), None);
     }
 
+    /// Regression (random plates 16-0179 and 5-0190, "jumped to another
+    /// bead"): each bead ends on a bar across it (a T), 1.1 mm wide across a
+    /// 1.6 mm bead, 4.0 mm across a 2.1 mm one. The bar's far way was sought
+    /// as a ridge of the tracked bead's width, not found, and the T taken for
+    /// a corner onto the bar. It is sought at the width of the leg found.
+    #[test]
+    fn a_bar_of_another_width_across_the_end_is_a_t_not_a_corner() {
+        assert_eq!(class_of(16, 179), None);
+        assert_eq!(class_of(5, 190), None);
+    }
+
+    /// Regression (random plates 2-0094 and 14-0129, "stopped before the
+    /// end" by 2.5 mm): each bead ends on a wider bar across it (3.4 mm
+    /// across a 2.0 mm bead, 7.3 across 2.6), whose profiles are no ridge of
+    /// the bead's width and whose level stays up along the axis: no tip, no
+    /// corner, and the camera stopped at the bar's near toe. The end is
+    /// where the bar's axis crosses the bead's, read beside the bead.
+    #[test]
+    fn a_bead_that_ends_on_a_wider_bar_ends_at_its_axis() {
+        assert_eq!(class_of(2, 94), None);
+        assert_eq!(class_of(14, 129), None);
+    }
+
     /// Regression (random plate 3-0052, "went past the end" by 6.1 mm):
     /// 4.9 mm past the end crater of a 2.9 mm bead, in line with it, the
     /// bevel of the plate's edge read as six ridges whose flanks fell to the

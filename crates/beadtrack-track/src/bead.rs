@@ -2141,6 +2141,13 @@ impl BeadTracker {
                         } else if close_s.is_some() {
                             end_s = close_s;
                             end_is_final = true;
+                        } else if matches!(past, Past::Continues)
+                            && s_max >= -self.width_mm
+                            && let Some(e) = self.bar_across(img, &view, &arc, s_max, top, base)
+                        {
+                            d.rejected.push("the bead ends on another bead across it (a T): at that one's axis");
+                            end_s = Some(e);
+                            end_is_final = true;
                         }
                     }
                     [Some(c), None] | [None, Some(c)] => {
@@ -2385,8 +2392,22 @@ impl BeadTracker {
     /// ridges' median contrast if at least three of them (three quarters of
     /// those in view) find it.
     fn bead_along(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, t: f64, spacing_mm: f64) -> (usize, Option<f64>) {
+        let (in_view, found) = self.ridge_along(img, view, arc, t, spacing_mm, self.width_mm);
+        (in_view, found.map(|(contrast, _)| contrast))
+    }
+
+    /// [`BeadTracker::bead_along`] for a ridge about `w` mm wide (within the
+    /// width tolerance): with the ridges' median contrast, their median width.
+    fn ridge_along(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        t: f64,
+        spacing_mm: f64,
+        w: f64,
+    ) -> (usize, Option<(f64, f64)>) {
         let m = self.calib.mm_per_px;
-        let w = self.width_mm;
         let width_px = w / m;
         let step = (width_px / 12.0).clamp(0.5, 8.0);
         let n_side = ((1.25 * width_px) / step + 4.0).ceil() as usize;
@@ -2394,7 +2415,7 @@ impl BeadTracker {
         // Four profiles: fixed arrays, and the branch probes' feature buffer.
         let mut found = std::mem::take(&mut self.shape.found);
         let (mut in_view, mut hits) = (0, 0usize);
-        let (mut lats, mut contrasts) = ([0.0f64; 4], [0.0f64; 4]);
+        let (mut lats, mut contrasts, mut widths) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
         for k in 1..=4 {
             let sk = t + f64::from(k) * spacing_mm;
             let p = arc.point_at(sk);
@@ -2416,7 +2437,7 @@ impl BeadTracker {
             {
                 let lat = (f.position - n_side as f64) * step * m;
                 if lat.abs() <= 0.5 * w {
-                    (lats[hits], contrasts[hits]) = (lat, f.contrast);
+                    (lats[hits], contrasts[hits], widths[hits]) = (lat, f.contrast, f.width * step * m);
                     hits += 1;
                 }
             }
@@ -2427,7 +2448,8 @@ impl BeadTracker {
             lats.iter().copied().fold(f64::NEG_INFINITY, f64::max) - lats.iter().copied().fold(f64::INFINITY, f64::min);
         (
             in_view,
-            (4 * hits >= 3 * in_view && hits >= 3 && spread <= 0.3 * w).then(|| median_in(&mut contrasts[..hits])),
+            (4 * hits >= 3 * in_view && hits >= 3 && spread <= 0.3 * w)
+                .then(|| (median_in(&mut contrasts[..hits]), median_in(&mut widths[..hits]))),
         )
     }
 
@@ -2592,8 +2614,20 @@ impl BeadTracker {
         let seen =
             self.junction_at.is_some_and(|q| (q[0] - c.at_mm[0]).hypot(q[1] - c.at_mm[1]) <= self.width_mm.max(1.5));
         let back = Arc { origin_mm: c.at_mm, heading_rad: c.heading_rad + std::f64::consts::PI, curvature_per_mm: 0.0 };
-        if !seen && !matches!(self.bead_along(img, view, &back, 0.0, 0.75 * self.width_mm), (3.., Some(_))) {
-            return None;
+        if !seen {
+            // The other way is the new leg's bead, of its width, not this
+            // one's: a bar narrower (random 16-0179: 1.1 mm across a 1.6 mm
+            // bead's end) or wider (5-0190: 4.0 across 2.1) than the bead
+            // that ends on it was a corner, and the camera turned onto it.
+            let w = self.width_mm;
+            let leg = Arc { origin_mm: c.at_mm, heading_rad: c.heading_rad, curvature_per_mm: 0.0 };
+            let leg_w = match self.ridge_along(img, view, &leg, 0.0, 0.75 * w, w) {
+                (_, Some((_, lw))) => lw,
+                _ => w,
+            };
+            if !matches!(self.ridge_along(img, view, &back, 0.0, 0.75 * leg_w, leg_w), (3.., Some(_))) {
+                return None;
+            }
         }
         self.junction_at = Some(c.at_mm);
         Some(Corner {
@@ -2836,6 +2870,80 @@ impl BeadTracker {
         } else {
             Past::Bright(tip)
         }
+    }
+
+    /// Where the bead ends on another laid across it (a T whose bar is of
+    /// another width, so no corner probe takes it): the arc length on `arc`
+    /// where the bar's axis crosses it, or `None`. Its samples stop at the
+    /// bar, whose level stays up along the axis past them. Beside the bead,
+    /// 1.25 widths out on each side, lines along the heading cross the bar
+    /// as a bright run with plate before and after it; the middle of the
+    /// two runs' middles is the crossing (an oblique bar shifts them
+    /// oppositely). Random 2-0094: a 2 mm bead ends on a 3.4 mm bar, and
+    /// the camera stopped at the bar's near toe, 2.5 mm short.
+    fn bar_across(&mut self, img: &Frame<u8>, view: &View, arc: &Arc, s_last: f64, top: f64, base: f64) -> Option<f64> {
+        let m = self.calib.mm_per_px;
+        let w = self.width_mm;
+        // Clear of noise: the level is read between plate and crest.
+        let contrast = top - base;
+        if contrast.is_nan() || contrast < 1.5 * self.cfg.min_contrast {
+            return None;
+        }
+        let level = base + 0.4 * contrast;
+        let at = arc.point_at(s_last);
+        let u = [arc.heading_at(s_last).cos(), arc.heading_at(s_last).sin()];
+        let normal = arc.normal_at(s_last);
+        let step_mm = (w / 12.0).max(0.5 * m);
+        // From behind the tip by the soft flank (up to 2 mm) of a bar that
+        // crosses at 60°, whose toe a width aside lies nearer.
+        let (from, to) = (-(1.5 * w + 3.0), 2.0 * w + 10.0);
+        let n = ((to - from) / step_mm).ceil() as usize;
+        let mut mids = [f64::NAN; 2];
+        for (k, side) in [1.0f64, -1.0].into_iter().enumerate() {
+            // Clear of the bead's toe: the level is read across a width.
+            let o = [at[0] + side * 1.25 * w * normal[0], at[1] + side * 1.25 * w * normal[1]];
+            // The first bright run past plate, and plate past it.
+            let (mut plate_before, mut run_start, mut run_end, mut closed) = (0.0f64, None, None, false);
+            for j in 0..=n {
+                let t = from + j as f64 * step_mm;
+                let p = [o[0] + t * u[0], o[1] + t * u[1]];
+                if view.border(view.to_px(p)) < self.cfg.end_margin_px {
+                    return None;
+                }
+                let v = self.level_at(img, view, p, normal);
+                if !v.is_finite() {
+                    return None;
+                }
+                match run_start {
+                    None if v < level => plate_before += step_mm,
+                    None if plate_before >= 0.3 * w => run_start = Some(t),
+                    None => plate_before = 0.0,
+                    Some(_) if v >= level => run_end = None,
+                    Some(_) => {
+                        let e = *run_end.get_or_insert(t);
+                        if t - e >= 0.3 * w {
+                            closed = true;
+                            break;
+                        }
+                    }
+                }
+            }
+            let (Some(a), Some(b), true) = (run_start, run_end, closed) else { return None };
+            // The bar meets the bead's tip, and is a bead across it, not a
+            // speck or the plate's shading: 1 mm to four widths or 8 mm
+            // wide, crossing at 60° or more (random 10-0111: a bright band
+            // of the plate 14 mm long beside a 1 mm bead).
+            let (least, most) = ((0.5 * w).max(1.0), (4.0 * w).max(8.0) / 60f64.to_radians().sin());
+            if a > 1.5 * w || !(least..=most).contains(&(b - a)) {
+                return None;
+            }
+            mids[k] = 0.5 * (a + b);
+        }
+        // A bar at 45° to the bead shifts them by 1.25 widths each.
+        if (mids[0] - mids[1]).abs() > 2.5 * w {
+            return None;
+        }
+        Some(s_last + 0.5 * (mids[0] + mids[1]))
     }
 
     /// The bead leaving the last sample (arc length `s_last` on `arc`) to
