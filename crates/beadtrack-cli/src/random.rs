@@ -421,6 +421,17 @@ mod tests {
         assert_eq!(class_of(14, 129), None);
     }
 
+    /// Regression (random plate 11-0106, "left the bead" at the first
+    /// move, by 9.3 mm): a 1.7 mm bead starts under the camera, its run
+    /// ending abreast of it with no tip read, and the ramp along the lamp's
+    /// dark zone read as a chain with a "start". The start always won,
+    /// though the bead read 1169 and the ramp 7. A start now weighs ten
+    /// times, no more.
+    #[test]
+    fn a_bead_read_a_hundred_times_better_beats_a_lamps_edge_with_a_start() {
+        assert_eq!(class_of(11, 106), None);
+    }
+
     /// Regression (random plate 3-0052, "went past the end" by 6.1 mm):
     /// 4.9 mm past the end crater of a 2.9 mm bead, in line with it, the
     /// bevel of the plate's edge read as six ridges whose flanks fell to the

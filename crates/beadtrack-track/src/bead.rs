@@ -325,6 +325,10 @@ pub struct TrackState {
     pub axis_mm: [f64; 2],
 }
 
+/// How much a candidate that starts under the camera outweighs one that
+/// does not, in the first frame's choice (see [`BeadTracker::acquire`]).
+const START_WEIGHT: f64 = 10.0;
+
 /// How far from the camera, along or across a run of samples, a crater
 /// counts as abreast of it (mm): 2 mm and a bead width.
 fn abreast_mm(width_mm: f64) -> f64 {
@@ -1123,7 +1127,14 @@ impl BeadTracker {
                     median(r.samples.iter().map(|s| s.contrast).collect())
                 );
             }
-            if best.is_none_or(|(_, b_start, b_q)| (start, quality) > (b_start, b_q)) {
+            // A start under the camera weighs ten times, no more: a bead
+            // whose start crater reads as no tip (its run ends abreast of
+            // the camera) reads a hundred times better than a lamp's edge
+            // with a "start" (random 11-0106: 1169 against 7, and the
+            // edge was taken). Any weight from 3 to 100 gained 3 to 6 of
+            // 3400 plates over a start that always wins.
+            let weighed = |start: bool, q: f64| if start { START_WEIGHT * q } else { q };
+            if best.is_none_or(|(_, b_start, b_q)| weighed(start, quality) > weighed(b_start, b_q)) {
                 best = Some((i, start, quality));
             }
         }
