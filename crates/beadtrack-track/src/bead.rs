@@ -2902,13 +2902,19 @@ impl BeadTracker {
         }
         let level = base + 0.4 * contrast;
         let at = arc.point_at(s_last);
-        let u = [arc.heading_at(s_last).cos(), arc.heading_at(s_last).sin()];
+        let heading = arc.heading_at(s_last);
+        let u = [heading.cos(), heading.sin()];
         let normal = arc.normal_at(s_last);
         let step_mm = (w / 12.0).max(0.5 * m);
         // From behind the tip by the soft flank (up to 2 mm) of a bar that
         // crosses at 60°, whose toe a width aside lies nearer.
         let (from, to) = (-(1.5 * w + 3.0), 2.0 * w + 10.0);
         let n = ((to - from) / step_mm).ceil() as usize;
+        // The bar meets the bead's tip, and is a bead across it, not a
+        // speck or the plate's shading: 1 mm to four widths or 8 mm wide,
+        // crossing at 60° or more (random 10-0111: a bright band of the
+        // plate 14 mm long beside a 1 mm bead).
+        let (least, most) = ((0.5 * w).max(1.0), (4.0 * w).max(8.0) / 60f64.to_radians().sin());
         let mut mids = [f64::NAN; 2];
         for (k, side) in [1.0f64, -1.0].into_iter().enumerate() {
             // Clear of the bead's toe: the level is read across a width.
@@ -2940,11 +2946,6 @@ impl BeadTracker {
                 }
             }
             let (Some(a), Some(b), true) = (run_start, run_end, closed) else { return None };
-            // The bar meets the bead's tip, and is a bead across it, not a
-            // speck or the plate's shading: 1 mm to four widths or 8 mm
-            // wide, crossing at 60° or more (random 10-0111: a bright band
-            // of the plate 14 mm long beside a 1 mm bead).
-            let (least, most) = ((0.5 * w).max(1.0), (4.0 * w).max(8.0) / 60f64.to_radians().sin());
             if a > 1.5 * w || !(least..=most).contains(&(b - a)) {
                 return None;
             }
