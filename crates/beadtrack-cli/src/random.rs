@@ -237,6 +237,20 @@ mod tests {
         assert_eq!(class_of(2, 60), None);
     }
 
+    /// Regression (random plates 6-0192, 11-0043 and 12-0126, `bead_end`
+    /// at a gap): the bead turns inside the gap (an 81° corner inside an
+    /// 8.5 mm gap, a 64° one inside 10.7 mm, a spline across 12.5 mm), so no
+    /// straight probe from the tip runs along the far side, and the tip was
+    /// taken for the end. The far side is a ridge chain of the bead's width
+    /// that starts within a gap's reach of the tip; the camera turns where
+    /// the two lines meet.
+    #[test]
+    fn a_bead_that_turns_inside_a_gap_is_followed_past_it() {
+        assert_eq!(class_of(6, 192), None);
+        assert_eq!(class_of(11, 43), None);
+        assert_eq!(class_of(12, 126), None);
+    }
+
     /// Regression (random plates 1-0028, 2-0032 and 2-0091, `bead_end` at a
     /// corner): the camera went to a corner seen ahead, then read along the
     /// old leg; the new leg's samples there read as a jump or as nothing.

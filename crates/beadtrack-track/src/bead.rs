@@ -751,6 +751,33 @@ fn lateral_near(arc: &Arc, samples: &[Sample], s: f64, reach_mm: f64, values: &m
     (values.len(), lat)
 }
 
+/// The direction of the total-least-squares line through `pts` (either way).
+fn line_direction(pts: &[[f64; 2]]) -> [f64; 2] {
+    let n = pts.len().max(1) as f64;
+    let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n];
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+        sxx += dx * dx;
+        syy += dy * dy;
+        sxy += dx * dy;
+    }
+    let ang = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    [ang.cos(), ang.sin()]
+}
+
+/// The largest distance of `pts` from their total-least-squares line (mm);
+/// 0 for fewer than two.
+fn line_residual(pts: &[[f64; 2]]) -> f64 {
+    if pts.len() < 2 {
+        return 0.0;
+    }
+    let n = pts.len() as f64;
+    let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n];
+    let d = line_direction(pts);
+    pts.iter().map(|p| ((p[0] - c[0]) * d[1] - (p[1] - c[1]) * d[0]).abs()).fold(0.0, f64::max)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -2091,6 +2118,8 @@ impl BeadTracker {
                                         self.corner_or_junction(d, img, &view, &arc, c, Some(BEFORE_DARK));
                                 }
                                 _ => {
+                                    // (A gap in which the bead turns, sought here
+                                    // too, changed none of 3400 random plates.)
                                     if let Some(c) =
                                         self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm)
                                     {
@@ -2131,18 +2160,12 @@ impl BeadTracker {
                             // bright that is no branch of it: it ends, unless
                             // it goes on past a gap.
                             let bridged = if matches!(past, Past::Tip(_)) {
-                                self.bridge(img, &view, &arc, t, top, base, self.progress_mm - recent_mm)
+                                self.bridge_any(d, img, &view, &arc, t, top, base, self.progress_mm - recent_mm)
                             } else {
                                 None
                             };
                             match bridged {
-                                Some(c) => {
-                                    d.rejected.push_fmt(format_args!(
-                                        "a gap: the bead goes on {:.1} mm past its tip",
-                                        c.seen_mm
-                                    ));
-                                    turn = Some(c);
-                                }
+                                Some(c) => turn = Some(c),
                                 _ => {
                                     peek_past_end =
                                         matches!(past, Past::Tip(_)) && (self.gap_at_border || far_run_at_border);
@@ -3298,6 +3321,228 @@ impl BeadTracker {
             let turn = (tvec[0] * u[1] - tvec[1] * u[0]).atan2(tvec[0] * u[0] + tvec[1] * u[1]);
             let seen = (last[0] - at[0]) * u[0] + (last[1] - at[1]) * u[1];
             Corner { at_mm: at, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen }
+        });
+        (self.shape.found, self.shape.hits, self.shape.best) = (found, hits, best_pts);
+        out
+    }
+
+    /// The bead going on past a gap from its tip at arc length `t` along
+    /// `arc`: in line ([`BeadTracker::bridge`]), else turning in the gap
+    /// ([`BeadTracker::bridge_turned`]). Says which in `d`.
+    #[allow(clippy::too_many_arguments)]
+    fn bridge_any(
+        &mut self,
+        d: &mut Decision,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        t: f64,
+        top: f64,
+        base: f64,
+        before_mm: f64,
+    ) -> Option<Corner> {
+        if let Some(c) = self.bridge(img, view, arc, t, top, base, before_mm) {
+            d.rejected.push_fmt(format_args!("a gap: the bead goes on {:.1} mm past its tip", c.seen_mm));
+            return Some(c);
+        }
+        let c = self.bridge_turned(img, view, arc, t, top, base, before_mm)?;
+        d.rejected.push_fmt(format_args!(
+            "a gap in which the bead turns by {:.0}°: it goes on {:.1} mm past the turn",
+            c.turn_rad.to_degrees().abs(),
+            c.seen_mm
+        ));
+        Some(c)
+    }
+
+    /// The bead going on past a gap in which it turns (random 6-0192: an
+    /// 81° corner inside an 8.5 mm gap), where no straight probe from the
+    /// tip at arc length `t` along `arc` runs along the far side. Rays from
+    /// the tip, up to 90° off the heading either side, find where each first
+    /// meets bead level (the upper part of the way from `base` to `top`)
+    /// within [`gap_reach_mm`]: a far side's start, perhaps. From each, legs
+    /// up to 110° off the heading are read by profiles every half width from
+    /// half a width on, for a ridge of the bead's width and levels; the leg
+    /// with the longest run from its start (four at least, three where the
+    /// view cuts it, within 0.15 widths of one line, its contrast over its
+    /// plate within 1.6 times the bead's) is the far side, if it runs away
+    /// from the tip and is a start: not a ridge both 1.5 and 2.5 widths back
+    /// along its line (a bar that passes the tip, a plate's edge, runs on
+    /// both ways). The flanks of each ridge differ by at most its crest
+    /// over their mean (a strip of bright table beside a dark zone is a
+    /// ridge of one plate flank and one dark). The way on turns
+    /// where the heading's line meets the far side's (the corner in the
+    /// gap), or, the two near parallel, at the tip toward the far side. A
+    /// far side within a width of bead tracked before `before_mm` of travel,
+    /// or of the start, is the bead closing on itself: no way on.
+    /// (Probes, not ridge chains as on a first frame: those allocate, and
+    /// a frame that follows the bead allocates nothing.)
+    #[allow(clippy::too_many_arguments)]
+    fn bridge_turned(
+        &mut self,
+        img: &Frame<u8>,
+        view: &View,
+        arc: &Arc,
+        t: f64,
+        top: f64,
+        base: f64,
+        before_mm: f64,
+    ) -> Option<Corner> {
+        let m = self.calib.mm_per_px;
+        let w = self.width_mm;
+        if !(w.is_finite() && w > 0.0 && m > 0.0 && (top - base).abs() >= 1.0) {
+            return None;
+        }
+        let tip = arc.point_at(t);
+        let heading = arc.heading_at(t);
+        let tv = [heading.cos(), heading.sin()];
+        let reach_mm = gap_reach_mm(view, m);
+        let width_px = w / m;
+        let margin = self.cfg.end_margin_px + 0.5 * width_px;
+        let in_view = |p: [f64; 2]| view.border(view.to_px(p)) >= margin;
+        let bead_level = base + 0.6 * (top - base);
+        let bead_rel = self.relative(self.contrast, base);
+        let levels = self.levels(top, base);
+        // A ridge of the bead's levels with plate both sides: its flanks
+        // differ by at most its crest over their mean (a bright strip of
+        // table between the plate's edge and a lamp's dark zone is a ridge
+        // too, one flank plate, the other dark).
+        let on_plate = |f: &ProfileFeature| levels.on_plate(f) && f.contrast >= 0.5 * f.height;
+        // Where each ray first meets bead level (at most one per ray, none
+        // within 0.75 widths of another's).
+        let mut starts = [[0.0f64; 2]; 37];
+        let mut n_starts = 0;
+        for k in 0..37 {
+            let phi = heading + (-90.0 + 5.0 * f64::from(k)).to_radians();
+            let u = [phi.cos(), phi.sin()];
+            let normal = [-u[1], u[0]];
+            let mut j = 0;
+            loop {
+                let dist = (1.0 + 0.5 * f64::from(j)) * w;
+                j += 1;
+                let q = [tip[0] + dist * u[0], tip[1] + dist * u[1]];
+                if dist > reach_mm + w || !in_view(q) {
+                    break;
+                }
+                let level = self.level_at(img, view, q, normal);
+                if level >= bead_level {
+                    // (Brighter than the bead by far: a table, a clamp, a
+                    // spot, no bead.)
+                    if level > top + levels.tol {
+                        break;
+                    }
+                    let apart = starts[..n_starts].iter().all(|p| (p[0] - q[0]).hypot(p[1] - q[1]) > 0.75 * w);
+                    if apart && !self.track.near_before(q, before_mm, w) {
+                        starts[n_starts] = q;
+                        n_starts += 1;
+                    }
+                    break;
+                }
+            }
+        }
+        let mut found = std::mem::take(&mut self.shape.found);
+        let mut hits = std::mem::take(&mut self.shape.hits);
+        let mut best_pts = std::mem::take(&mut self.shape.best);
+        // (hits, far side distance)
+        let mut best: Option<(usize, f64)> = None;
+        for &q in &starts[..n_starts] {
+            let d_mm = (q[0] - tip[0]).hypot(q[1] - tip[1]);
+            let dq = [(q[0] - tip[0]) / d_mm, (q[1] - tip[1]) / d_mm];
+            for k in 0..45 {
+                let psi = heading + (-110.0 + 5.0 * f64::from(k)).to_radians();
+                let v = [psi.cos(), psi.sin()];
+                // Running on away from the tip.
+                if v[0] * dq[0] + v[1] * dq[1] < 0.0 {
+                    continue;
+                }
+                let normal = [-v[1], v[0]];
+                hits.clear();
+                let (mut n_in, mut cut) = (0usize, false);
+                let mut rel = [0.0f64; 8];
+                for i in 0..8 {
+                    let dist = (0.5 + 0.5 * f64::from(i)) * w;
+                    let p = [q[0] + dist * v[0], q[1] + dist * v[1]];
+                    let Some(hit) = self.probe_ridge(img, view, p, normal, &mut found, on_plate) else {
+                        cut = true;
+                        break;
+                    };
+                    n_in += 1;
+                    match hit {
+                        Some((off, f)) => {
+                            rel[hits.len()] = self.relative(f.contrast, f.base);
+                            hits.push([p[0] + off * normal[0], p[1] + off * normal[1]]);
+                        }
+                        // A run from the start: a miss before four hits ends it.
+                        None if hits.len() < 4 => break,
+                        None => {}
+                    }
+                }
+                let enough = if cut { hits.len() >= 3 } else { hits.len() >= 4 };
+                // Its contrast over its plate the bead's, within 1.6 times
+                // (a plate edge's bevel has twice the bead's, as in line).
+                let far_rel = if hits.is_empty() { f64::NAN } else { median_in(&mut rel[..hits.len()]) };
+                if !(far_rel <= 1.6 * bead_rel && 1.6 * far_rel >= bead_rel) {
+                    continue;
+                }
+                if !enough
+                    || 4 * hits.len() < 3 * n_in
+                    || line_residual(&hits) > 0.15 * w
+                    || best.is_some_and(|(h, d)| hits.len() < h || (hits.len() == h && d_mm >= d))
+                {
+                    continue;
+                }
+                // A start: no ridge of the bead on the line before it (a bar
+                // that passes the tip runs on both ways; the ray may meet a
+                // far side a width past its start).
+                // (On the hits' own line, back from the first: the probes'
+                // heading is a 5° step off it.)
+                let (h0, hu) = (hits[0], line_direction(&hits));
+                let hu = if hu[0] * v[0] + hu[1] * v[1] < 0.0 { [-hu[0], -hu[1]] } else { hu };
+                let hn = [-hu[1], hu[0]];
+                let mut before = 0;
+                for b in [1.5, 2.5] {
+                    let p = [h0[0] - b * w * hu[0], h0[1] - b * w * hu[1]];
+                    before +=
+                        usize::from(matches!(self.probe_ridge(img, view, p, hn, &mut found, on_plate), Some(Some(_))));
+                }
+                if before == 2 {
+                    continue;
+                }
+                if self.progress_mm > before_mm && hits.iter().any(|&p| self.track.near_before(p, before_mm, w)) {
+                    continue;
+                }
+                best = Some((hits.len(), d_mm));
+                best_pts.clear();
+                best_pts.extend_from_slice(&hits);
+            }
+        }
+        if tracing::enabled!(tracing::Level::TRACE)
+            && let Some((h, d)) = best
+        {
+            tracing::trace!("BRIDGE_TURNED frame {} starts {n_starts} far {d:.2} hits {h}", self.images);
+        }
+        let out = best.and_then(|_| {
+            // The far side's line through its hits, away from the tip.
+            let pts = &best_pts;
+            let n_pts = pts.len() as f64;
+            let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n_pts, pts.iter().map(|p| p[1]).sum::<f64>() / n_pts];
+            let mut u = line_direction(pts);
+            if u[0] * (c[0] - tip[0]) + u[1] * (c[1] - tip[1]) < 0.0 {
+                u = [-u[0], -u[1]];
+            }
+            let den = tv[0] * u[1] - tv[1] * u[0];
+            let a = if den.abs() > 0.2 { ((c[0] - tip[0]) * u[1] - (c[1] - tip[1]) * u[0]) / den } else { f64::NAN };
+            let (at, u) = if a.is_finite() && (-w..=reach_mm + 2.0 * w).contains(&a) {
+                ([tip[0] + a * tv[0], tip[1] + a * tv[1]], u)
+            } else {
+                // Near parallel: from the tip through the far side's run.
+                let last = pts[pts.len() - 1];
+                let (dx, dy) = (last[0] - tip[0], last[1] - tip[1]);
+                let l = dx.hypot(dy).max(1e-9);
+                (tip, [dx / l, dy / l])
+            };
+            let seen = pts.iter().map(|p| (p[0] - at[0]) * u[0] + (p[1] - at[1]) * u[1]).fold(0.0, f64::max);
+            let turn = (tv[0] * u[1] - tv[1] * u[0]).atan2(tv[0] * u[0] + tv[1] * u[1]);
+            (seen > 0.0).then_some(Corner { at_mm: at, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen })
         });
         (self.shape.found, self.shape.hits, self.shape.best) = (found, hits, best_pts);
         out

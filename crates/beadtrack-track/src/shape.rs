@@ -210,6 +210,17 @@ impl Track {
         let (i, j) = self.key(p);
         (-1..=1).any(|di| (-1..=1).any(|dj| self.cells.get(&(i + di, j + dj)).is_some_and(|&t| t < before_mm)))
     }
+
+    /// Whether bead seen before `before_mm` of travel lies within
+    /// `radius_mm` of `p` (to the cell), or the start does.
+    pub fn near_before(&self, p: [f64; 2], before_mm: f64, radius_mm: f64) -> bool {
+        if self.start_mm.is_some_and(|q| (p[0] - q[0]).hypot(p[1] - q[1]) <= radius_mm) {
+            return true;
+        }
+        let (i, j) = self.key(p);
+        let k = (radius_mm / self.cell_mm).ceil().clamp(1.0, 64.0) as i64;
+        (-k..=k).any(|di| (-k..=k).any(|dj| self.cells.get(&(i + di, j + dj)).is_some_and(|&t| t < before_mm)))
+    }
 }
 
 #[cfg(test)]
