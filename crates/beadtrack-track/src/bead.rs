@@ -751,6 +751,17 @@ fn lateral_near(arc: &Arc, samples: &[Sample], s: f64, reach_mm: f64, values: &m
     (values.len(), lat)
 }
 
+/// The way on from `tip` (the bead heading `heading_rad` there) straight to
+/// `far`, the last point seen of what lies past it, as a corner at the tip.
+fn corner_toward(tip: [f64; 2], heading_rad: f64, far: [f64; 2]) -> Corner {
+    let (dx, dy) = (far[0] - tip[0], far[1] - tip[1]);
+    let l = dx.hypot(dy).max(1e-9);
+    let u = [dx / l, dy / l];
+    let t = [heading_rad.cos(), heading_rad.sin()];
+    let turn = (t[0] * u[1] - t[1] * u[0]).atan2(t[0] * u[0] + t[1] * u[1]);
+    Corner { at_mm: tip, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: dx * u[0] + dy * u[1] }
+}
+
 /// The direction of the total-least-squares line through `pts` (either way).
 fn line_direction(pts: &[[f64; 2]]) -> [f64; 2] {
     let n = pts.len().max(1) as f64;
@@ -3309,19 +3320,8 @@ impl BeadTracker {
                 best_pts.extend_from_slice(&hits);
             }
         }
-        let out = best.map(|_| {
-            // The way on: from the tip through the far side's run.
-            let last = best_pts[best_pts.len() - 1];
-            let u = {
-                let (dx, dy) = (last[0] - at[0], last[1] - at[1]);
-                let l = dx.hypot(dy).max(1e-9);
-                [dx / l, dy / l]
-            };
-            let tvec = [heading.cos(), heading.sin()];
-            let turn = (tvec[0] * u[1] - tvec[1] * u[0]).atan2(tvec[0] * u[0] + tvec[1] * u[1]);
-            let seen = (last[0] - at[0]) * u[0] + (last[1] - at[1]) * u[1];
-            Corner { at_mm: at, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen }
-        });
+        // The way on: from the tip through the far side's run.
+        let out = best.map(|_| corner_toward(at, heading, best_pts[best_pts.len() - 1]));
         (self.shape.found, self.shape.hits, self.shape.best) = (found, hits, best_pts);
         out
     }
@@ -3531,15 +3531,11 @@ impl BeadTracker {
             }
             let den = tv[0] * u[1] - tv[1] * u[0];
             let a = if den.abs() > 0.2 { ((c[0] - tip[0]) * u[1] - (c[1] - tip[1]) * u[0]) / den } else { f64::NAN };
-            let (at, u) = if a.is_finite() && (-w..=reach_mm + 2.0 * w).contains(&a) {
-                ([tip[0] + a * tv[0], tip[1] + a * tv[1]], u)
-            } else {
+            if !(a.is_finite() && (-w..=reach_mm + 2.0 * w).contains(&a)) {
                 // Near parallel: from the tip through the far side's run.
-                let last = pts[pts.len() - 1];
-                let (dx, dy) = (last[0] - tip[0], last[1] - tip[1]);
-                let l = dx.hypot(dy).max(1e-9);
-                (tip, [dx / l, dy / l])
-            };
+                return Some(corner_toward(tip, heading, pts[pts.len() - 1]));
+            }
+            let at = [tip[0] + a * tv[0], tip[1] + a * tv[1]];
             let seen = pts.iter().map(|p| (p[0] - at[0]) * u[0] + (p[1] - at[1]) * u[1]).fold(0.0, f64::max);
             let turn = (tv[0] * u[1] - tv[1] * u[0]).atan2(tv[0] * u[0] + tv[1] * u[1]);
             (seen > 0.0).then_some(Corner { at_mm: at, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: seen })
