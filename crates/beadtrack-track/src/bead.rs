@@ -762,8 +762,9 @@ fn corner_toward(tip: [f64; 2], heading_rad: f64, far: [f64; 2]) -> Corner {
     Corner { at_mm: tip, heading_rad: u[1].atan2(u[0]), turn_rad: turn, seen_mm: dx * u[0] + dy * u[1] }
 }
 
-/// The direction of the total-least-squares line through `pts` (either way).
-fn line_direction(pts: &[[f64; 2]]) -> [f64; 2] {
+/// The total-least-squares line through `pts`: their centroid, and its
+/// direction (either way).
+fn line_fit(pts: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
     let n = pts.len().max(1) as f64;
     let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n];
     let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
@@ -774,7 +775,7 @@ fn line_direction(pts: &[[f64; 2]]) -> [f64; 2] {
         sxy += dx * dy;
     }
     let ang = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-    [ang.cos(), ang.sin()]
+    (c, [ang.cos(), ang.sin()])
 }
 
 /// The largest distance of `pts` from their total-least-squares line (mm);
@@ -783,9 +784,7 @@ fn line_residual(pts: &[[f64; 2]]) -> f64 {
     if pts.len() < 2 {
         return 0.0;
     }
-    let n = pts.len() as f64;
-    let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n];
-    let d = line_direction(pts);
+    let (c, d) = line_fit(pts);
     pts.iter().map(|p| ((p[0] - c[0]) * d[1] - (p[1] - c[1]) * d[0]).abs()).fold(0.0, f64::max)
 }
 
@@ -3139,17 +3138,7 @@ impl BeadTracker {
             if best.is_some() {
                 let pts = &best_pts;
                 // The branch's line through its hits, away from the bead.
-                let n_pts = pts.len() as f64;
-                let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n_pts, pts.iter().map(|p| p[1]).sum::<f64>() / n_pts];
-                let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
-                for p in pts {
-                    let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
-                    sxx += dx * dx;
-                    syy += dy * dy;
-                    sxy += dx * dy;
-                }
-                let ang = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-                let mut u = [ang.cos(), ang.sin()];
+                let (c, mut u) = line_fit(pts);
                 if u[0] * (c[0] - at[0]) + u[1] * (c[1] - at[1]) < 0.0 {
                     u = [-u[0], -u[1]];
                 }
@@ -3495,7 +3484,7 @@ impl BeadTracker {
                 // far side a width past its start).
                 // (On the hits' own line, back from the first: the probes'
                 // heading is a 5° step off it.)
-                let (h0, hu) = (hits[0], line_direction(&hits));
+                let (h0, (_, hu)) = (hits[0], line_fit(&hits));
                 let hu = if hu[0] * v[0] + hu[1] * v[1] < 0.0 { [-hu[0], -hu[1]] } else { hu };
                 let hn = [-hu[1], hu[0]];
                 let mut before = 0;
@@ -3523,9 +3512,7 @@ impl BeadTracker {
         let out = best.and_then(|_| {
             // The far side's line through its hits, away from the tip.
             let pts = &best_pts;
-            let n_pts = pts.len() as f64;
-            let c = [pts.iter().map(|p| p[0]).sum::<f64>() / n_pts, pts.iter().map(|p| p[1]).sum::<f64>() / n_pts];
-            let mut u = line_direction(pts);
+            let (c, mut u) = line_fit(pts);
             if u[0] * (c[0] - tip[0]) + u[1] * (c[1] - tip[1]) < 0.0 {
                 u = [-u[0], -u[1]];
             }
